@@ -1,0 +1,465 @@
+#include "track.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "cell.hpp"
+#include "quadrature.hpp"
+
+namespace slabtrack {
+
+namespace {
+
+void require_finite(const std::string& field, double x) {
+  if (!std::isfinite(x)) throw ParameterError(field, "a finite value", x);
+}
+
+void require_finite(const std::string& field, const std::vector<double>& xs) {
+  for (double x : xs) require_finite(field, x);
+}
+
+// Midpoint-rule pieces of the moving-load wavenumber integral.
+struct Piece {
+  double lo, hi;
+  int n;
+};
+
+void add_piece(std::vector<Piece>& out, double lo, double hi, double h, bool split, double bstar) {
+  auto push = [&](double a, double b) {
+    if (b <= a) return;
+    const int n = std::max(1, static_cast<int>(std::ceil((b - a) / h - 1e-9)));
+    out.push_back({a, b, n});
+  };
+  if (split && bstar > lo && bstar < hi) {
+    push(lo, bstar);
+    push(bstar, hi);
+  } else {
+    push(lo, hi);
+  }
+}
+
+}  // namespace
+
+TrackModel::TrackModel(const TrackParams& params) : p_(params), rail_(rail_section(params.rail)) {
+  validate(p_);
+  support_ = make_support(p_);
+  critical_speed_ = compute_critical_speed();
+}
+
+TrackModel::~TrackModel() = default;
+
+cd TrackModel::fastener_stiffness(double w) const {
+  return spring_stiffness(p_.fastener.stiffness, p_.fastener.loss_factor, p_.fastener.dashpot, w);
+}
+
+// ----------------------------------------------------------------------------- Floquet system
+// For Floquet wavenumber b at frequency w, the fastener forces R (N) solve
+//   (I / k_p + G_r(a_k - a_l) + H(a_k, a_l)) R = rhs.
+struct TrackModel::FloquetPoint {
+  Eigen::MatrixXcd M, H;
+  Eigen::PartialPivLU<Eigen::MatrixXcd> lu;
+  std::vector<LatticeSum::Point> fp;  // the fasteners as lattice points
+  void build(const LatticeSum& G, const SupportAtFrequency& sup, const std::vector<double>& a, cd kp, double b,
+             bool refresh_support) {
+    const int N = static_cast<int>(a.size());
+    if (refresh_support || H.rows() != N) sup.fastener_matrix(b, H);
+    fp.resize(N);
+    for (int k = 0; k < N; ++k) fp[k] = G.point(a[k]);
+    M.resize(N, N);
+    for (int k = 0; k < N; ++k)
+      for (int l = 0; l < N; ++l) M(k, l) = G.between(fp[k], fp[l]) + H(k, l);
+    M.diagonal().array() += 1.0 / kp;
+    lu.compute(M);
+  }
+};
+
+StationaryResult TrackModel::stationary(double f, double x_load, const std::vector<double>& x_rail,
+                                        const std::vector<double>& x_slab, const StationaryOptions& opt) const {
+  require_positive("freq", f, "Hz");
+  require_finite("x_load", x_load);
+  require_finite("x_resp", x_rail);
+  require_finite("x_resp", x_slab);
+  const double w = 2.0 * kPi * f;
+  const double L = p_.cell_length;
+  const auto& a = p_.fastener.positions;
+  const int N = static_cast<int>(a.size());
+  const Waves rw = rail_.waves(w);
+  const auto sup = support_->at(w);
+  const bool refresh = !sup->local_in_cells();
+  const cd kp = fastener_stiffness(w);
+  const int nr = static_cast<int>(x_rail.size()), ns = static_cast<int>(x_slab.size());
+
+  FloquetPoint fp;
+  Eigen::VectorXcd rhs(N), R(N);
+  Eigen::RowVectorXcd row(N);
+  Eigen::VectorXcd sum_r = Eigen::VectorXcd::Zero(nr), sum_s = Eigen::VectorXcd::Zero(ns);
+  auto add_node = [&](double b) {
+    const LatticeSum G(rw, b, L);
+    fp.build(G, *sup, a, kp, b, refresh);
+    for (int k = 0; k < N; ++k) rhs(k) = G(a[k] - x_load);
+    R = fp.lu.solve(rhs);
+    for (int i = 0; i < nr; ++i) {
+      cd u = G(x_rail[i] - x_load);
+      for (int k = 0; k < N; ++k) u -= R(k) * G(x_rail[i] - a[k]);
+      sum_r(i) += u;
+    }
+    for (int i = 0; i < ns; ++i) {
+      sup->response_row(b, x_slab[i], row);
+      sum_s(i) += (row * R)(0);
+    }
+  };
+
+  // Trapezoidal rule on the periodic integrand over [-pi/L, pi/L): u = (L/2pi) int = mean of nodes.
+  int M = std::max(2, opt.min_points);
+  for (int j = 0; j < M; ++j) add_node(-kPi / L + 2.0 * kPi / L * j / M);
+  Eigen::VectorXcd prev_r = sum_r / M, prev_s = sum_s / M;
+  StationaryResult out;
+  while (true) {
+    const int M2 = 2 * M;
+    for (int j = 0; j < M; ++j) add_node(-kPi / L + 2.0 * kPi / L * (2 * j + 1) / M2);
+    Eigen::VectorXcd cur_r = sum_r / M2, cur_s = sum_s / M2;
+    const double dr = nr ? (cur_r - prev_r).cwiseAbs().maxCoeff() / std::max(cur_r.cwiseAbs().maxCoeff(), 1e-300) : 0.0;
+    const double ds = ns ? (cur_s - prev_s).cwiseAbs().maxCoeff() / std::max(cur_s.cwiseAbs().maxCoeff(), 1e-300) : 0.0;
+    M = M2;
+    prev_r = cur_r;
+    prev_s = cur_s;
+    if ((dr <= opt.rel_tol && ds <= opt.rel_tol) || M >= opt.max_points) break;
+  }
+  out.rail = prev_r;
+  out.slab = prev_s;
+  out.points = M;
+  return out;
+}
+
+// ----------------------------------------------------------------------------- moving load
+void TrackModel::check_speed(double v) const {
+  if (!(std::isfinite(v) && v >= 0.0 && v < critical_speed_)) {
+    throw ParameterError("speed", "0 <= speed < the lowest critical speed " + std::to_string(critical_speed_) + " m/s", v);
+  }
+}
+
+namespace {
+
+struct MovingGrid {
+  std::vector<double> b, weight;
+  // Weights for the fastener-force terms of the envelopes: on the last octave doubled. Over a
+  // fastener those terms decay like C/b^2, so the part beyond B (C/B) equals the part on the last
+  // octave [B/2, B]; counting that octave twice removes the O(1/B) truncation error.
+  std::vector<double> tail_weight;
+  double B = 0.0;  // the grid covers [-B, B]
+};
+
+MovingGrid moving_grid(const Beam& rail, double W, double v, const MovingOptions& opt) {
+  if (!(opt.db > 0.0) || !std::isfinite(opt.db)) throw ParameterError("options.db", "a finite step > 0 rad/m", opt.db);
+  if (opt.octaves < 0 || opt.octaves > 30) throw ParameterError("options.octaves", "an integer in [0, 30]", opt.octaves);
+  double B1 = opt.b_fine;
+  if (!(B1 > 0.0)) {
+    B1 = 20.0;
+    if (W > 0.0) {
+      const Waves rw = rail.waves(W);
+      for (const cd& q : rw.q) B1 = std::max(B1, 3.0 * std::abs(q.real()));
+    }
+  }
+  const bool split = v > 0.0;
+  const double bstar = split ? W / v : 0.0;
+  std::vector<Piece> pieces;
+  add_piece(pieces, -B1, B1, opt.db, split, bstar);
+  double lo = B1, h = opt.db;
+  for (int k = 0; k < opt.octaves; ++k) {
+    h *= 2.0;
+    add_piece(pieces, lo, 2.0 * lo, h, split, bstar);
+    add_piece(pieces, -2.0 * lo, -lo, h, split, bstar);
+    lo *= 2.0;
+  }
+  MovingGrid g;
+  g.B = lo;
+  const double last_octave = opt.octaves > 0 ? 0.5 * lo : std::numeric_limits<double>::infinity();
+  for (const Piece& p : pieces) {
+    const double step = (p.hi - p.lo) / p.n;
+    for (int j = 0; j < p.n; ++j) {
+      const double b = p.lo + (j + 0.5) * step;
+      g.b.push_back(b);
+      g.weight.push_back(step);
+      g.tail_weight.push_back(std::abs(b) >= last_octave ? 2.0 * step : step);
+    }
+  }
+  return g;
+}
+
+// int_{|b| > B} db / D(b, W - b v): the free-rail tail, by Gauss-Legendre in t = B/|b|.
+cd free_rail_tail(const Beam& rail, double W, double v, double B) {
+  static const GaussRule g = gauss_legendre(24);
+  cd sum = 0.0;
+  for (std::size_t i = 0; i < g.x.size(); ++i) {
+    const double t = g.x[i];
+    const double jac = B / (t * t);
+    for (double sgn_b : {1.0, -1.0}) {
+      const double b = sgn_b * B / t;
+      sum += g.w[i] * jac / rail.dynamic_stiffness(b, W - b * v);
+    }
+  }
+  return sum;
+}
+
+}  // namespace
+
+MovingResult TrackModel::moving(double v, double f, const std::vector<double>& positions, int n_harmonics,
+                                const MovingOptions& opt) const {
+  check_speed(v);
+  if (v == 0.0) require_positive("freq", f, "Hz");
+  else require_range("freq", f, 0.0, std::numeric_limits<double>::max(), "Hz");
+  require_finite("positions", positions);
+  if (n_harmonics < 0 || n_harmonics > 100000) throw ParameterError("n_harmonics", "an integer in [0, 100000]", n_harmonics);
+  const double W = 2.0 * kPi * f;
+  const double L = p_.cell_length;
+  const auto& a = p_.fastener.positions;
+  const int N = static_cast<int>(a.size());
+  const int P = static_cast<int>(positions.size());
+  // The envelope is L-periodic in the load position: reduce to [0, L).
+  std::vector<double> pcell(P);
+  for (int i = 0; i < P; ++i) pcell[i] = locate(positions[i], L).s;
+  const int NH = 2 * n_harmonics + 1;
+  const MovingGrid grid = moving_grid(rail_, W, v, opt);
+
+  // exp(-i 2 pi n a_k / L) for the harmonics.
+  Eigen::MatrixXcd phase(NH, N);
+  for (int n = -n_harmonics; n <= n_harmonics; ++n)
+    for (int k = 0; k < N; ++k) phase(n + n_harmonics, k) = std::exp(-kI * (2.0 * kPi * n * a[k] / L));
+
+  MovingResult out;
+  out.rail = Eigen::VectorXcd::Zero(P);
+  out.slab = Eigen::VectorXcd::Zero(P);
+  out.harmonics = Eigen::VectorXcd::Zero(NH);
+  FloquetPoint fp;
+  Eigen::VectorXcd rhs(N), R(N), c(N), S(NH);
+  Eigen::RowVectorXcd row(N);
+  std::unique_ptr<SupportAtFrequency> sup;
+  Waves rw;
+  if (v == 0.0) {
+    sup = support_->at(W);
+    rw = rail_.waves(W);
+  }
+  const bool refresh = true;
+  for (std::size_t j = 0; j < grid.b.size(); ++j) {
+    const double b = grid.b[j], h = grid.weight[j], ht = grid.tail_weight[j];
+    const double w = W - b * v;
+    if (v != 0.0) {
+      sup = support_->at(w);
+      rw = rail_.waves(w);
+    }
+    const LatticeSum G(rw, b, L);
+    fp.build(G, *sup, a, fastener_stiffness(w), b, refresh || v != 0.0);
+    const cd D0 = rail_.dynamic_stiffness(b, w);
+    for (int k = 0; k < N; ++k) rhs(k) = std::exp(kI * (b * a[k])) / D0;
+    R = fp.lu.solve(rhs);
+    // Harmonics U_n(b) = (delta_n0 - (1/L) sum_k R_k exp(-i k_n a_k)) / D(k_n, w).
+    for (int k = 0; k < N; ++k) c(k) = R(k) * std::exp(-kI * (b * a[k])) / L;
+    S.noalias() = phase * c;
+    for (int n = -n_harmonics; n <= n_harmonics; ++n) {
+      const double kn = b + 2.0 * kPi * n / L;
+      const cd num = (n == 0 ? 1.0 : 0.0) - S(n + n_harmonics);
+      out.harmonics(n + n_harmonics) += h * num / rail_.dynamic_stiffness(kn, w);
+    }
+    // Envelopes at the load positions (closed-form sums: no harmonic truncation).
+    for (int i = 0; i < P; ++i) {
+      const double pp = pcell[i];
+      const LatticeSum::Point pt = G.point(pp);
+      const cd back = std::exp(-kI * (b * pp));
+      cd u = 0.0;
+      for (int k = 0; k < N; ++k) u += R(k) * G.between(pt, fp.fp[k]);
+      out.rail(i) += h / D0 - ht * back * u;
+      sup->response_row(b, pp, row);
+      out.slab(i) += ht * back * (row * R)(0);
+    }
+  }
+  // Free-rail tail beyond the grid.
+  const cd tail = free_rail_tail(rail_, W, v, grid.B);
+  out.harmonics(n_harmonics) += tail;
+  out.rail.array() += tail;
+  const double inv2pi = 1.0 / (2.0 * kPi);
+  out.rail *= inv2pi;
+  out.slab *= inv2pi;
+  out.harmonics *= inv2pi;
+  out.points = static_cast<int>(grid.b.size());
+  return out;
+}
+
+MovingSpectrum TrackModel::moving_spectrum(double v, double f, int n_harmonics, const MovingOptions& opt) const {
+  check_speed(v);
+  if (v == 0.0) require_positive("freq", f, "Hz");
+  else require_range("freq", f, 0.0, std::numeric_limits<double>::max(), "Hz");
+  if (n_harmonics < 0 || n_harmonics > 100000) throw ParameterError("n_harmonics", "an integer in [0, 100000]", n_harmonics);
+  const double W = 2.0 * kPi * f;
+  const double L = p_.cell_length;
+  const auto& a = p_.fastener.positions;
+  const int N = static_cast<int>(a.size());
+  const int NH = 2 * n_harmonics + 1;
+  const MovingGrid grid = moving_grid(rail_, W, v, opt);
+  const int nb = static_cast<int>(grid.b.size());
+  MovingSpectrum out;
+  out.b = Eigen::Map<const Eigen::VectorXd>(grid.b.data(), nb);
+  out.weight = Eigen::Map<const Eigen::VectorXd>(grid.weight.data(), nb);
+  out.omega = (W - v * out.b.array()).matrix();
+  out.rail.resize(nb, NH);
+  Eigen::MatrixXcd phase(NH, N);
+  for (int n = -n_harmonics; n <= n_harmonics; ++n)
+    for (int k = 0; k < N; ++k) phase(n + n_harmonics, k) = std::exp(-kI * (2.0 * kPi * n * a[k] / L));
+  FloquetPoint fp;
+  Eigen::VectorXcd rhs(N), R(N), c(N), S(NH);
+  for (int j = 0; j < nb; ++j) {
+    const double b = grid.b[j], w = out.omega(j);
+    const auto sup = support_->at(w);
+    const LatticeSum G(rail_.waves(w), b, L);
+    fp.build(G, *sup, a, fastener_stiffness(w), b, true);
+    const cd D0 = rail_.dynamic_stiffness(b, w);
+    for (int k = 0; k < N; ++k) rhs(k) = std::exp(kI * (b * a[k])) / D0;
+    R = fp.lu.solve(rhs);
+    for (int k = 0; k < N; ++k) c(k) = R(k) * std::exp(-kI * (b * a[k])) / L;
+    S.noalias() = phase * c;
+    for (int n = -n_harmonics; n <= n_harmonics; ++n) {
+      const double kn = b + 2.0 * kPi * n / L;
+      out.rail(j, n + n_harmonics) = ((n == 0 ? 1.0 : 0.0) - S(n + n_harmonics)) / rail_.dynamic_stiffness(kn, w);
+    }
+  }
+  return out;
+}
+
+// ----------------------------------------------------------------------------- free waves
+std::vector<cd> TrackModel::bloch_wavenumbers(double f) const {
+  require_positive("freq", f, "Hz");
+  return cell_bloch_wavenumbers(p_, rail_, 2.0 * kPi * f);
+}
+
+// ----------------------------------------------------------------------------- decay rates
+const std::vector<double>& en15461_distances() {
+  static const std::vector<double> d = {0,    0.25, 0.5, 0.75, 1,  1.25, 1.5, 1.75, 2,  2.25,
+                                        2.5,  3,    3.5, 4,    5,  6,    7,   8,    10, 12,
+                                        16,   20,   24,  30,   36, 42,   48,  54,   66};
+  return d;
+}
+
+double en15461_decay(const std::vector<double>& x, const std::vector<double>& a2) {
+  const std::size_t n = x.size();
+  if (n < 2 || a2.size() != n) throw ParameterError("positions", "at least two positions with one magnitude each");
+  double sum = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    double dx;
+    if (i == 0) dx = 0.5 * (x[1] - x[0]);
+    else if (i + 1 == n) dx = x[i] - x[i - 1];
+    else dx = 0.5 * (x[i + 1] - x[i - 1]);
+    sum += a2[i] / a2[0] * dx;
+  }
+  return 4.343 / sum;
+}
+
+std::vector<double> TrackModel::decay_rate(const std::vector<double>& band_centres, double x_ref, bool slab,
+                                           int points_per_band) const {
+  require_finite("x_ref", x_ref);
+  if (points_per_band < 1 || points_per_band > 1000) throw ParameterError("points_per_band", "an integer in [1, 1000]", points_per_band);
+  const double d = mean_spacing();
+  std::vector<double> x, xr;
+  for (double m : en15461_distances()) {
+    x.push_back(m * d);
+    xr.push_back(x_ref + m * d);
+  }
+  std::vector<double> out;
+  for (double fc : band_centres) {
+    require_positive("band_centres", fc, "Hz");
+    // Exact base-10 mid-band frequency of the nominal centre and its band edges x 10^(+-1/20).
+    const double nband = std::round(10.0 * std::log10(fc / 1000.0));
+    const double fm = 1000.0 * std::pow(10.0, nband / 10.0);
+    std::vector<double> a2(x.size(), 0.0);
+    for (int i = 0; i < points_per_band; ++i) {
+      const double fi = fm * std::pow(10.0, -0.05 + 0.1 * (i + 0.5) / points_per_band);
+      const StationaryResult r = slab ? stationary(fi, x_ref, {}, xr) : stationary(fi, x_ref, xr, {});
+      const Eigen::VectorXcd& A = slab ? r.slab : r.rail;
+      for (std::size_t n = 0; n < x.size(); ++n) a2[n] += std::norm(A(n)) / points_per_band;
+    }
+    out.push_back(en15461_decay(x, a2));
+  }
+  return out;
+}
+
+// ----------------------------------------------------------------------------- critical speed
+double TrackModel::compute_critical_speed() const {
+  // Smeared, undamped track: rail (Timoshenko or Euler) on pads s_p per metre, on a support of
+  // mass m_s, bending EI_s and foundation k_s per metre. Free waves exp(i(w t - k x)) satisfy
+  //   (D_r + s_p)(D_s + s_p) - s_p^2 = 0,  D_s = EI_s k^4 + k_s - m_s w^2.
+  // Multiplied by the Timoshenko numerator N_r(x) it is a cubic in x = w^2; the critical speed is
+  // the minimum over k of the phase velocity sqrt(x)/k of its real positive roots.
+  // Lumped sleepers have no bending, so their branch w^2 -> (k_s + s_p)/m_s is flat and its phase
+  // velocity tends to zero without being excitable; for them the classical estimate is used: the
+  // rail, carrying the sleeper mass, on the static series stiffness s_p k_s / (s_p + k_s).
+  const BeamSection rs = rail_.section();
+  const double sp = p_.fastener.stiffness * p_.fastener.positions.size() / p_.cell_length;
+  const double ms = support_->smeared_mass(), ks = support_->smeared_stiffness(), eis = support_->smeared_bending();
+  const bool lumped = !(eis > 0.0);
+  auto min_phase_velocity = [&](double k) {
+    // Polynomials in x as coefficient vectors (ascending powers).
+    using Poly = std::vector<double>;
+    auto mul = [](const Poly& p, const Poly& q) {
+      Poly r(p.size() + q.size() - 1, 0.0);
+      for (std::size_t i = 0; i < p.size(); ++i)
+        for (std::size_t j = 0; j < q.size(); ++j) r[i + j] += p[i] * q[j];
+      return r;
+    };
+    auto add = [](Poly p, const Poly& q, double s) {
+      if (q.size() > p.size()) p.resize(q.size(), 0.0);
+      for (std::size_t i = 0; i < q.size(); ++i) p[i] += s * q[i];
+      return p;
+    };
+    const double k2 = k * k;
+    const double mr = lumped ? rs.rhoA + ms : rs.rhoA;
+    Poly Nr, Pr;
+    if (rs.shear) {
+      Nr = {rs.EI * k2 + rs.kGA, -rs.rhoI};
+      Pr = add(mul({rs.kGA * k2, -mr}, Nr), {-rs.kGA * rs.kGA * k2}, 1.0);
+    } else {
+      Nr = {1.0};
+      Pr = {rs.EI * k2 * k2, -mr};
+    }
+    Poly det;
+    if (lumped) {
+      det = add(Pr, Nr, sp * ks / (sp + ks));
+    } else {
+      const Poly Ds_sp = {eis * k2 * k2 + ks + sp, -ms};
+      det = add(mul(add(Pr, Nr, sp), Ds_sp), Nr, -sp * sp);
+    }
+    // Companion matrix of the polynomial.
+    int deg = static_cast<int>(det.size()) - 1;
+    while (deg > 0 && det[deg] == 0.0) --deg;
+    double best = std::numeric_limits<double>::infinity();
+    if (deg < 1) return best;
+    Eigen::MatrixXd C = Eigen::MatrixXd::Zero(deg, deg);
+    for (int i = 1; i < deg; ++i) C(i, i - 1) = 1.0;
+    for (int i = 0; i < deg; ++i) C(i, deg - 1) = -det[i] / det[deg];
+    const Eigen::VectorXcd roots = Eigen::EigenSolver<Eigen::MatrixXd>(C, false).eigenvalues();
+    for (int i = 0; i < roots.size(); ++i) {
+      const cd r = roots(i);
+      if (r.real() > 0.0 && std::abs(r.imag()) <= 1e-8 * std::abs(r)) best = std::min(best, std::sqrt(r.real()) / k);
+    }
+    return best;
+  };
+  double kbest = 0.0, vbest = std::numeric_limits<double>::infinity();
+  const int n = 600;
+  for (int i = 0; i < n; ++i) {
+    const double k = std::pow(10.0, -2.0 + 5.0 * i / (n - 1));
+    const double c = min_phase_velocity(k);
+    if (c < vbest) {
+      vbest = c;
+      kbest = k;
+    }
+  }
+  // Golden-section refinement around the grid minimum.
+  double lo = kbest / 1.03, hi = kbest * 1.03;
+  const double gr = 0.5 * (std::sqrt(5.0) - 1.0);
+  for (int it = 0; it < 60; ++it) {
+    const double m1 = hi - gr * (hi - lo), m2 = lo + gr * (hi - lo);
+    if (min_phase_velocity(m1) < min_phase_velocity(m2)) hi = m2;
+    else lo = m1;
+  }
+  return std::min(vbest, min_phase_velocity(0.5 * (lo + hi)));
+}
+
+}  // namespace slabtrack

@@ -1,0 +1,354 @@
+"""Command line: ``slabtrack <command> [options]``.
+
+Commands: ``receptance``, ``moving-load``, ``decay``, ``dispersion`` and ``analyse`` (all
+four). Each writes ``<name>.csv``, ``<name>.json`` (units, inputs, the complete track
+parameters used, results) and ``<name>.png`` into ``--out`` (default ``./results``) and
+prints the paths. Bad input prints ``error: <message>`` to stderr and returns 2; a
+missing compiled extension returns 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .errors import ParameterError
+from .params import TrackSpec, load_track_file
+
+__all__ = ["main", "build_parser"]
+
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
+
+DEFAULT_OUT = "results"
+DEFAULT_FMIN_HZ, DEFAULT_FMAX_HZ, DEFAULT_N_FREQ = 10.0, 5000.0, 400
+#: Default moving-load frequency: near the pinned-pinned frequency of a 0.65 m bay,
+#: where the fastener-passing sidebands are largest (PHYSICS_NOTES.md 3.5).
+DEFAULT_MOVING_FREQ_HZ = 1000.0
+#: Default number of load positions over one cell (0.05 m steps on the 6.5 m cell).
+DEFAULT_N_POSITIONS = 130
+
+_CSV_FORMAT = "{:.12g}"
+
+
+class _UsageError(Exception):
+    """Raised by the parser instead of exiting, so that main() can return 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # noqa: D401 - argparse API
+        raise _UsageError(f"{message}\n{self.format_usage().rstrip()}")
+
+
+def _number(minimum: float, strict: bool) -> Callable[[str], float]:
+    relation = ">" if strict else ">="
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not math.isfinite(value) or (value <= minimum if strict else value < minimum):
+            raise argparse.ArgumentTypeError(
+                f"expected a finite number {relation} {minimum:g}, got {text!r}")
+        return value
+
+    return parse
+
+
+def _count(minimum: int) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {text!r}")
+        return value
+
+    return parse
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (raises an internal usage error instead of exiting on bad input)."""
+    parser = _Parser(prog="slabtrack",
+                     description="Periodic slab track under stationary and moving harmonic loads.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="command")
+
+    def add(name: str, help_text: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.add_argument("--track", metavar="FILE", default=None,
+                       help="JSON track file (default: the packaged default track)")
+        p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
+                       help=f"output directory (default: ./{DEFAULT_OUT})")
+        return p
+
+    def add_freqs(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--fmin", type=_number(0.0, True), default=DEFAULT_FMIN_HZ,
+                       help=f"lowest frequency, Hz (default {DEFAULT_FMIN_HZ:g})")
+        p.add_argument("--fmax", type=_number(0.0, True), default=DEFAULT_FMAX_HZ,
+                       help=f"highest frequency, Hz (default {DEFAULT_FMAX_HZ:g})")
+        p.add_argument("--n", type=_count(1), default=DEFAULT_N_FREQ,
+                       help=f"number of log-spaced frequencies (default {DEFAULT_N_FREQ})")
+
+    def add_moving(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--speed", type=_number(0.0, False), default=None,
+                       help="load speed, m/s (default: load.speed of the track)")
+        p.add_argument("--freq", type=_number(0.0, False), default=DEFAULT_MOVING_FREQ_HZ,
+                       help=f"load frequency, Hz (default {DEFAULT_MOVING_FREQ_HZ:g})")
+        p.add_argument("--positions", type=_count(1), default=DEFAULT_N_POSITIONS,
+                       help="number of load positions over one cell "
+                            f"(default {DEFAULT_N_POSITIONS})")
+        p.add_argument("--n-harmonics", type=_count(0), default=None,
+                       help="harmonic orders -N..N (default 4 x fasteners per cell)")
+
+    def add_zones(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--zones", type=_count(0), default=0,
+                       help="also plot Re b shifted by 2*pi*m/L, |m| <= ZONES (default 0)")
+
+    add_freqs(add("receptance", "rail and slab point receptances above a fastener and at "
+                                "mid-span"))
+    add_moving(add("moving-load", "response to a moving harmonic load along one cell, and "
+                                  "its harmonics"))
+    add("decay", "EN 15461 decay rates of rail and slab, one-third octaves 100-5000 Hz")
+    p = add("dispersion", "free-wave (Bloch) wavenumbers and attenuation")
+    add_freqs(p)
+    add_zones(p)
+    p = add("analyse", "all four: receptance, moving-load, decay and dispersion")
+    add_freqs(p)
+    add_moving(p)
+    add_zones(p)
+    return parser
+
+
+# ----------------------------------------------------------------------------- output
+
+
+def _jsonable(value):
+    """numpy -> lists; complex -> {"re", "im"}; non-finite floats -> null."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        if np.iscomplexobj(value):
+            return {"re": _jsonable(value.real.tolist()), "im": _jsonable(value.imag.tolist())}
+        return _jsonable(value.tolist())
+    if isinstance(value, (complex, np.complexfloating)):
+        return {"re": _jsonable(float(value.real)), "im": _jsonable(float(value.imag))}
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    return value
+
+
+def _write_json(path: Path, doc: dict) -> Path:
+    path.write_text(json.dumps(_jsonable(doc), indent=1) + "\n", encoding="utf-8")
+    return path
+
+
+def _write_csv(path: Path, columns: dict) -> Path:
+    """Columns of equal length; names carry the units (``freq_Hz``)."""
+    names = list(columns)
+    data = [np.asarray(columns[n]) for n in names]
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(names)
+        for row in zip(*data):
+            writer.writerow([str(int(v)) if isinstance(v, (np.integer, int)) else
+                             _CSV_FORMAT.format(float(v)) for v in row])
+    return path
+
+
+def _record(command: str, spec: TrackSpec, inputs: dict, units: dict, results: dict,
+            files: dict) -> dict:
+    from . import __version__
+    return {
+        "slabtrack_version": __version__,
+        "command": command,
+        "track_source": spec.source,
+        "track": spec.to_dict(),
+        "derived": {"cell_length_m": spec.cell_length,
+                    "fastener_positions_m": list(spec.fastener_positions)},
+        "inputs": inputs,
+        "units": units,
+        "results": results,
+        "files": {k: str(v) for k, v in files.items()},
+    }
+
+
+def _paths(out: Path, stem: str, *extra: str) -> dict:
+    paths = {"csv": out / f"{stem}.csv", "json": out / f"{stem}.json", "png": out / f"{stem}.png"}
+    for name in extra:
+        paths[name] = out / f"{stem}_{name}.csv"
+    return paths
+
+
+def _check_args(args) -> None:
+    """Checks that involve more than one option (run before any computation)."""
+    if hasattr(args, "fmin") and args.fmax <= args.fmin:
+        raise ParameterError("--fmax", f"a value > --fmin = {args.fmin:g} Hz", args.fmax)
+
+
+def _freqs(args) -> np.ndarray:
+    return np.geomspace(args.fmin, args.fmax, args.n)
+
+
+# ----------------------------------------------------------------------------- commands
+
+
+def run_receptance(track, args, out: Path) -> list:
+    from .plots import plot_receptance
+    freqs = _freqs(args)
+    res = track.point_receptances(freqs)
+    paths = _paths(out, "receptance")
+    columns = {"freq_Hz": res.freqs}
+    for part in ("rail", "slab"):
+        values = getattr(res, part)
+        for j, label in enumerate(res.labels):
+            columns[f"{part}_{label}_re_m_per_N"] = values[:, j].real
+            columns[f"{part}_{label}_im_m_per_N"] = values[:, j].imag
+    _write_csv(paths["csv"], columns)
+    plot_receptance(res, paths["png"])
+    _write_json(paths["json"], _record(
+        "receptance", track.spec,
+        {"fmin_Hz": args.fmin, "fmax_Hz": args.fmax, "n": args.n},
+        {"freq": "Hz", "position": "m", "receptance": "m/N"},
+        {"positions_m": dict(zip(res.labels, res.positions)), "freq_Hz": res.freqs,
+         "rail_m_per_N": {lab: res.rail[:, j] for j, lab in enumerate(res.labels)},
+         "slab_m_per_N": {lab: res.slab[:, j] for j, lab in enumerate(res.labels)}},
+        paths))
+    return list(paths.values())
+
+
+def run_moving_load(track, args, out: Path) -> list:
+    from .plots import plot_moving_load
+    speed = track.spec["load.speed"] if args.speed is None else args.speed
+    res = track.moving_load(speed, args.freq, track.cell_positions(args.positions),
+                            args.n_harmonics)
+    paths = _paths(out, "moving_load", "harmonics")
+    _write_csv(paths["csv"], {
+        "position_m": res.positions,
+        "rail_re_m_per_N": res.rail.real, "rail_im_m_per_N": res.rail.imag,
+        "slab_re_m_per_N": res.slab.real, "slab_im_m_per_N": res.slab.imag,
+    })
+    _write_csv(paths["harmonics"], {
+        "order": res.orders, "sideband_freq_Hz": res.sideband_freqs,
+        "rail_re_m_per_N": res.harmonics.real, "rail_im_m_per_N": res.harmonics.imag,
+    })
+    plot_moving_load(res, paths["png"])
+    _write_json(paths["json"], _record(
+        "moving-load", track.spec,
+        {"speed_m_per_s": res.speed, "freq_Hz": res.freq, "n_positions": args.positions,
+         "n_harmonics": int(res.orders[-1])},
+        {"position": "m", "speed": "m/s", "freq": "Hz", "envelope": "m/N", "harmonics": "m/N"},
+        {"position_m": res.positions, "rail_m_per_N": res.rail, "slab_m_per_N": res.slab,
+         "orders": res.orders, "sideband_freq_Hz": res.sideband_freqs,
+         "harmonics_m_per_N": res.harmonics},
+        paths))
+    return list(paths.values())
+
+
+def run_decay(track, args, out: Path) -> list:
+    from .plots import plot_decay
+    rail = track.decay_rate(which="rail")
+    slab = track.decay_rate(which="slab")
+    paths = _paths(out, "decay")
+    _write_csv(paths["csv"], {
+        "band_Hz": rail.bands, "centre_Hz": rail.centres,
+        "rail_dB_per_m": rail.rate, "slab_dB_per_m": slab.rate,
+        "rail_valid": rail.valid.astype(int), "slab_valid": slab.valid.astype(int),
+    })
+    plot_decay([rail, slab], paths["png"])
+    _write_json(paths["json"], _record(
+        "decay", track.spec, {"x_ref_m": rail.x_ref},
+        {"band": "Hz", "decay_rate": "dB/m", "x_ref": "m"},
+        {"band_Hz": rail.bands, "centre_Hz": rail.centres,
+         "rail_dB_per_m": rail.rate, "slab_dB_per_m": slab.rate,
+         "floor_dB_per_m": rail.floor, "validity_limit_dB_per_m": 2.0 * rail.floor,
+         "rail_valid": rail.valid.tolist(), "slab_valid": slab.valid.tolist()},
+        paths))
+    return list(paths.values())
+
+
+def run_dispersion(track, args, out: Path) -> list:
+    from .plots import plot_dispersion
+    res = track.dispersion(_freqs(args))
+    paths = _paths(out, "dispersion")
+    n_freq, n_waves = res.wavenumbers.shape
+    _write_csv(paths["csv"], {
+        "freq_Hz": np.repeat(res.freqs, n_waves),
+        "wave": np.tile(np.arange(n_waves), n_freq),
+        "re_b_rad_per_m": res.wavenumbers.real.ravel(),
+        "im_b_rad_per_m": res.wavenumbers.imag.ravel(),
+        "attenuation_dB_per_m": res.attenuation_db_per_m.ravel(),
+    })
+    plot_dispersion(res, paths["png"], extended_zones=args.zones)
+    _write_json(paths["json"], _record(
+        "dispersion", track.spec, {"fmin_Hz": args.fmin, "fmax_Hz": args.fmax, "n": args.n},
+        {"freq": "Hz", "wavenumber": "rad/m", "attenuation": "dB/m"},
+        {"freq_Hz": res.freqs, "wavenumbers_rad_per_m": res.wavenumbers,
+         "attenuation_dB_per_m": res.attenuation_db_per_m, "cell_length_m": res.cell_length},
+        paths))
+    return list(paths.values())
+
+
+def run_analyse(track, args, out: Path) -> list:
+    written = []
+    for run in (run_receptance, run_moving_load, run_decay, run_dispersion):
+        written += run(track, args, out)
+    return written
+
+
+_COMMANDS = {
+    "receptance": run_receptance,
+    "moving-load": run_moving_load,
+    "decay": run_decay,
+    "dispersion": run_dispersion,
+    "analyse": run_analyse,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit status (0 ok, 1 failure, 2 bad input)."""
+    try:
+        args = build_parser().parse_args(argv)
+    except _UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except SystemExit as exc:  # --help
+        return int(exc.code or 0) if not isinstance(exc.code, str) else EXIT_USAGE
+
+    from .track import Track
+    out = Path(args.out)
+    try:
+        _check_args(args)
+        spec = TrackSpec.default() if args.track is None else load_track_file(args.track)
+        track = Track(spec)
+        out.mkdir(parents=True, exist_ok=True)  # only once the inputs are known to be good
+        written = _COMMANDS[args.command](track, args, out)
+    except ParameterError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:  # unreadable track file, output directory not writable
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except ImportError as exc:  # the compiled core is not built
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    except ArithmeticError as exc:  # the core's NumericalError: a failed solve, not bad input
+        print(f"error: numerical failure: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
+    for path in written:
+        print(f"wrote {os.fspath(path)}")
+    return EXIT_OK

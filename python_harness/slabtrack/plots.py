@@ -1,0 +1,179 @@
+"""Plots of track results (matplotlib, Agg canvas; no pyplot, no global backend change).
+
+Each function takes result objects from :mod:`slabtrack.track` and an output path
+(PNG, or any format matplotlib infers from the suffix) and returns the path written.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Sequence
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
+
+from .track import DecayRate, Dispersion, MovingLoadResult, PointReceptance
+
+__all__ = ["plot_receptance", "plot_dispersion", "plot_decay", "plot_moving_load"]
+
+_DPI = 150
+
+#: Waves attenuating faster than this (10 dB within 0.1 m) carry nothing measurable
+#: along the track; the dispersion plot leaves them out.
+MAX_PLOTTED_ATTENUATION_DB_PER_M = 100.0
+
+_POSITION_LABELS = {"fastener": "above fastener", "midspan": "mid-span"}
+
+
+def _figure(rows: int, height: float = 3.2) -> tuple:
+    fig = Figure(figsize=(7.0, height * rows), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, 1, squeeze=False)[:, 0]
+    return fig, axes
+
+
+def _save(fig: Figure, path) -> str:
+    path = os.fspath(path)
+    fig.savefig(path, dpi=_DPI)
+    return path
+
+
+def plot_receptance(result: PointReceptance, path) -> str:
+    """Magnitude (log, m/N) and phase (deg) of the point receptances against frequency.
+
+    Rail solid, slab dashed; one colour per position (e.g. above a fastener and at
+    mid-span), all on the same axes.
+    """
+    fig, (ax_mag, ax_ph) = _figure(2)
+    for j, (label, x) in enumerate(zip(result.labels, result.positions)):
+        name = f"{_POSITION_LABELS.get(label, label)} (x = {x:.3f} m)"
+        colour = f"C{j}"
+        for values, part, style in ((result.rail[:, j], "rail", "-"),
+                                    (result.slab[:, j], "slab", "--")):
+            ax_mag.loglog(result.freqs, np.abs(values), style, color=colour,
+                          label=f"{part}, {name}")
+            ax_ph.semilogx(result.freqs, np.degrees(np.angle(values)), style, color=colour)
+    ax_mag.set_ylabel("|receptance| (m/N)")
+    ax_mag.set_title("Point receptance, unit force on the rail")
+    ax_mag.legend(fontsize="small")
+    ax_ph.set_ylabel("phase (deg)")
+    ax_ph.set_ylim(-180.0, 180.0)
+    ax_ph.set_yticks(np.arange(-180, 181, 90))
+    ax_ph.set_xlabel("frequency (Hz)")
+    for ax in (ax_mag, ax_ph):
+        ax.grid(True, which="both", alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_dispersion(result: Dispersion, path, extended_zones: int = 0) -> str:
+    """Dispersion curves: Re b (rad/m) and attenuation (dB/m, log) against frequency.
+
+    Waves attenuating faster than :data:`MAX_PLOTTED_ATTENUATION_DB_PER_M` are left out.
+    ``extended_zones`` > 0 also draws the images ``Re b + 2*pi*m/L``, 0 < |m| <=
+    extended_zones (repeated-zone scheme), so the unfolded branches can be followed.
+    """
+    fig, (ax_re, ax_att) = _figure(2)
+    f = np.broadcast_to(result.freqs[:, None], result.wavenumbers.shape)
+    att = result.attenuation_db_per_m
+    keep = np.isfinite(att) & (att <= MAX_PLOTTED_ATTENUATION_DB_PER_M)
+    L = result.cell_length
+    re = result.wavenumbers.real
+    ax_re.plot(f[keep], re[keep], ".", ms=2, color="C0", label="first Brillouin zone")
+    if extended_zones > 0 and np.isfinite(L):
+        for m in range(-extended_zones, extended_zones + 1):
+            if m != 0:
+                ax_re.plot(f[keep], re[keep] + 2 * np.pi * m / L, ".", ms=1.5, color="C1",
+                           alpha=0.5, label="images 2*pi*m/L" if m == 1 else None)
+        ax_re.legend(fontsize="small")
+    if np.isfinite(L):
+        zone = np.pi / L * (2 * extended_zones + 1)
+        ax_re.set_ylim(-zone, zone)
+        for m in range(-extended_zones, extended_zones + 1):
+            for edge in ((2 * m - 1) * np.pi / L, (2 * m + 1) * np.pi / L):
+                ax_re.axhline(edge, color="0.6", lw=0.5)
+    ax_re.set_ylabel("Re b (rad/m)")
+    ax_re.set_title("Free waves of the periodic track")
+    positive = keep & (att > 0)
+    ax_att.semilogy(f[positive], att[positive], ".", ms=2, color="C0")
+    ax_att.set_ylabel("attenuation (dB/m)")
+    ax_att.set_xlabel("frequency (Hz)")
+    for ax in (ax_re, ax_att):
+        ax.set_xscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+    return _save(fig, path)
+
+
+def _plain_log_label(value: float, _pos=None) -> str:
+    """Tick label on a log axis: plain numbers, only at mantissas 1, 2, 3 and 5."""
+    if not value > 0:
+        return ""
+    mantissa = value / 10.0 ** np.floor(np.log10(value))
+    return f"{value:g}" if any(abs(mantissa - m) < 1e-6 for m in (1, 2, 3, 5)) else ""
+
+
+def plot_decay(results: DecayRate | Sequence[DecayRate], path) -> str:
+    """Decay rate per one-third-octave band (step plot, log y, dB/m), with the EN 15461
+    validity limit (twice the measurement floor)."""
+    if isinstance(results, DecayRate):
+        results = [results]
+    fig, (ax,) = _figure(1, height=3.8)
+    first = results[0]
+    n = len(first.bands)
+    edges = np.arange(n + 1) - 0.5
+    for j, res in enumerate(results):
+        ax.stairs(res.rate, edges, baseline=None, color=f"C{j}", lw=1.5, label=f"{res.which} (x_ref = "
+                  f"{res.x_ref:.3f} m)")
+    if np.isfinite(first.floor):
+        ax.axhline(2.0 * first.floor, color="k", ls=":", lw=1,
+                   label=f"EN 15461 limit 2*DR_min = {2.0 * first.floor:.3f} dB/m")
+    ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(FuncFormatter(_plain_log_label))
+    ax.yaxis.set_minor_formatter(FuncFormatter(_plain_log_label))
+    ax.set_xticks(np.arange(n))
+    ax.set_xticklabels([f"{b:g}" for b in first.bands], rotation=90)
+    ax.set_xlim(edges[0], edges[-1])
+    ax.set_xlabel("one-third-octave band centre (Hz)")
+    ax.set_ylabel("decay rate (dB/m)")
+    ax.set_title("Track decay rate (EN 15461)")
+    ax.legend(fontsize="small")
+    ax.grid(True, which="both", axis="y", alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_moving_load(result: MovingLoadResult, path) -> str:
+    """|rail| and |slab| envelopes (m/N) along one cell with the fasteners marked, and the
+    magnitudes of the rail harmonics A_n against order n (sideband frequency on top)."""
+    fig, (ax_env, ax_h) = _figure(2)
+    order = np.argsort(result.positions)
+    x = result.positions[order]
+    ax_env.plot(x, np.abs(result.rail[order]), "-", color="C0", label="rail at the load")
+    ax_env.plot(x, np.abs(result.slab[order]), "--", color="C1", label="slab under the load")
+    if result.fastener_positions is not None:
+        for k, a in enumerate(result.fastener_positions):
+            ax_env.axvline(a, color="0.5", lw=0.7, ls=":", label="fastener" if k == 0 else None)
+    ax_env.set_yscale("log")
+    ax_env.set_xlabel("load position in the cell (m)")
+    ax_env.set_ylabel("|envelope| (m/N)")
+    ax_env.set_title(f"Moving harmonic load: {result.freq:g} Hz at {result.speed:g} m/s")
+    ax_env.legend(fontsize="small")
+
+    mag = np.abs(result.harmonics)
+    positive = mag[mag > 0]
+    bottom = positive.min() / 3.0 if positive.size else 1e-30
+    ax_h.vlines(result.orders, bottom, np.maximum(mag, bottom), color="C0", lw=1)
+    ax_h.plot(result.orders, np.maximum(mag, bottom), "o", ms=3, color="C0")
+    ax_h.set_yscale("log")
+    ax_h.set_ylim(bottom=bottom)
+    ax_h.set_xlabel("harmonic order n")
+    ax_h.set_ylabel("|A_n| (m/N)")
+    L = result.cell_length
+    if result.speed > 0 and np.isfinite(L):
+        step = result.speed / L
+        top = ax_h.secondary_xaxis(
+            "top", functions=(lambda n: result.freq + n * step, lambda f: (f - result.freq) / step))
+        top.set_xlabel("sideband frequency f + n v/L (Hz)")
+    for ax in (ax_env, ax_h):
+        ax.grid(True, which="both", alpha=0.3)
+    return _save(fig, path)

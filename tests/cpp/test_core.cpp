@@ -1,0 +1,169 @@
+// Unit tests of the numerical core against closed forms and brute-force versions of the fast
+// algorithms. Tolerances are named once, with the reason for each value.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "beam.hpp"
+#include "cell.hpp"
+#include "quadrature.hpp"
+#include "support.hpp"
+#include "track.hpp"
+
+using namespace slabtrack;
+
+namespace {
+
+// The spectral series of a Timoshenko beam converges like n^-2; with 2e5 terms its truncation error
+// is about 1e-7 relative, so the closed form must agree to 1e-6 (the requirement).
+constexpr double kLatticeTol = 1e-6;
+// Closed-form identities evaluated in double precision (a few digits lost to cancellation).
+constexpr double kIdentityTol = 1e-8;
+// A 40-point Gauss rule per wavelength-sized panel integrates the smooth slab field to ~1e-10.
+constexpr double kQuadratureTol = 1e-7;
+
+double rel(cd a, cd b) { return std::abs(a - b) / std::max(std::abs(b), 1e-300); }
+
+Beam default_rail(bool shear = true) {
+  RailParams r;
+  r.timoshenko = shear;
+  return Beam(rail_section(r));
+}
+
+}  // namespace
+
+TEST(Beam, GreenSatisfiesDynamicStiffnessInverseFourier) {
+  // g(x) = (1/2pi) int exp(i b x) / D(b) db; check g(0.4 m) by direct numerical integration for the
+  // Euler rail (integrand decays like b^-4, so a wide trapezoid converges).
+  const Beam rail = default_rail(false);
+  const double w = 2 * kPi * 700.0;
+  const cd s(5e7, 1e7);
+  const Waves wv = rail.waves(w, s);
+  const double x = 0.4, h = 1e-3, B = 2000.0;
+  cd sum = 0.0;
+  for (double b = -B; b <= B; b += h) sum += std::exp(kI * (b * x)) / rail.dynamic_stiffness(b, w, s) * h;
+  sum /= 2 * kPi;
+  EXPECT_LT(rel(green(wv, x), sum), 1e-6);
+}
+
+TEST(Beam, TimoshenkoTendsToEulerForStiffShear) {
+  RailParams r;
+  BeamSection t = rail_section(r), e = t;
+  e.shear = false;
+  t.kGA *= 1e8;
+  t.rhoI = 0.0;
+  const double w = 2 * kPi * 1000.0;
+  const cd gt = green(Beam(t).waves(w, 1e8), 0.3), ge = green(Beam(e).waves(w, 1e8), 0.3);
+  EXPECT_LT(rel(gt, ge), 1e-6);
+}
+
+TEST(Lattice, ClosedFormEqualsSpectralSeries) {
+  const double L = 6.5;
+  for (bool shear : {true, false}) {
+    const Beam rail = default_rail(shear);
+    for (double f : {50.0, 480.0, 2500.0}) {
+      const double w = 2 * kPi * f;
+      const Waves wv = rail.waves(w);
+      for (double b : {-0.3, 0.11, 0.45}) {
+        const LatticeSum G(wv, b, L);
+        for (double xi : {0.0, 0.65, 3.1, -2.2, 13.4}) {
+          // Richardson in the truncation: the series' tail is ~C/n_max at xi = 0 (mod L).
+          const cd s1 = lattice_sum_spectral(rail, w, 0.0, xi, b, L, 100000);
+          const cd s2 = lattice_sum_spectral(rail, w, 0.0, xi, b, L, 200000);
+          const cd spectral = 2.0 * s2 - s1;
+          EXPECT_LT(rel(G(xi), spectral), kLatticeTol) << "shear=" << shear << " f=" << f << " b=" << b << " xi=" << xi;
+        }
+      }
+    }
+  }
+}
+
+TEST(Lattice, FloquetShift) {
+  const Beam rail = default_rail();
+  const Waves wv = rail.waves(2 * kPi * 300.0);
+  const LatticeSum G(wv, 0.37, 6.5);
+  EXPECT_LT(rel(G(1.2 + 6.5), G.z() * G(1.2)), kIdentityTol);
+  EXPECT_LT(rel(G(1.2 - 2 * 6.5), G(1.2) / (G.z() * G.z())), kIdentityTol);
+}
+
+TEST(Slab, FreeFreeEquilibriumAndReciprocity) {
+  // Integrating the beam equation over the free slab: int (s - m w^2) w dy = 1 and
+  // int (s - m w^2) w (y - y0) dy = 0 (free ends carry no shear and no moment).
+  SlabParams sp;
+  const Beam slab(slab_section(sp));
+  const double Ls = sp.length;
+  const GaussRule g = gauss_legendre(40);
+  for (double f : {20.0, 218.0, 900.0}) {
+    const double w = 2 * kPi * f;
+    const cd s(1.2e9, 0.24e9);
+    const FreeFreeSlab ff(slab, Ls, s, w);
+    const double y0 = 1.7;
+    cd force = 0.0, moment = 0.0;
+    const int panels = 64;
+    for (int p = 0; p < panels; ++p) {
+      const double a = Ls * p / panels, b = Ls * (p + 1) / panels;
+      for (std::size_t i = 0; i < g.x.size(); ++i) {
+        const double y = a + (b - a) * g.x[i];
+        const cd u = ff.receptance(y, y0) * (s - slab.section().rhoA * w * w) * (b - a) * g.w[i];
+        force += u;
+        moment += u * (y - y0);
+      }
+    }
+    EXPECT_LT(std::abs(force - 1.0), kQuadratureTol) << f;
+    EXPECT_LT(std::abs(moment), kQuadratureTol * Ls) << f;
+    EXPECT_LT(rel(ff.receptance(0.3, 4.2), ff.receptance(4.2, 0.3)), kIdentityTol);
+  }
+}
+
+TEST(Segment, StiffnessIsSymmetricAndMatchesStatics) {
+  // A Timoshenko cantilever of length l under a tip force P: deflection P l^3/(3EI) + P l/kGA.
+  const Beam rail = default_rail();
+  const double l = 0.65;
+  const Eigen::Matrix4cd K = segment_stiffness(rail, l, 2 * kPi * 1.0, 0.0);
+  EXPECT_LT((K - K.transpose()).norm() / K.norm(), kIdentityTol);
+  // Clamp node 0, force at node 1: solve the 2x2 block.
+  const Eigen::Matrix2cd K11 = K.bottomRightCorner(2, 2);
+  const Eigen::Vector2cd d = K11.inverse() * Eigen::Vector2cd(1.0, 0.0);
+  const BeamSection& s = rail.section();
+  const double expected = l * l * l / (3 * s.EI) + l / s.kGA;
+  const cd hysteretic_expected = expected / cd(1.0, s.loss_factor);  // E and G carry (1 + i eta)
+  EXPECT_LT(rel(d(0), hysteretic_expected), 1e-5);  // dynamic correction (f/437 Hz)^2 ~ 5e-6
+}
+
+TEST(Track, ValidationNamesTheParameter) {
+  TrackParams p = TrackParams::default_track();
+  p.fastener.stiffness = -1.0;
+  try {
+    TrackModel m(p);
+    FAIL() << "negative stiffness accepted";
+  } catch (const ParameterError& e) {
+    EXPECT_EQ(e.field(), "fastener.stiffness");
+  }
+  p = TrackParams::default_track();
+  p.fastener.positions.back() = 6.6;  // beyond the 6.45 m slab
+  EXPECT_THROW(TrackModel{p}, ParameterError);
+  const TrackModel m(TrackParams::default_track());
+  EXPECT_THROW(m.moving(2 * m.critical_speed(), 100.0, {0.0}, 2), ParameterError);
+  EXPECT_THROW(m.stationary(std::nan(""), 0.0, {0.0}, {}), ParameterError);
+}
+
+TEST(Track, ReciprocityOfStationaryReceptance) {
+  const TrackModel m(TrackParams::default_track());
+  for (double f : {63.0, 400.0, 1500.0}) {
+    const cd a = m.stationary(f, 1.0, {4.7}, {}).rail(0);
+    const cd b = m.stationary(f, 4.7, {1.0}, {}).rail(0);
+    EXPECT_LT(rel(a, b), 1e-7) << f;
+  }
+}
+
+TEST(Track, MovingLoadAtZeroSpeedEqualsStationary) {
+  const TrackModel m(TrackParams::default_track());
+  for (double f : {100.0, 950.0}) {
+    const std::vector<double> ps = {0.3, 0.625, 3.55};
+    const MovingResult r = m.moving(0.0, f, ps, 0);
+    for (std::size_t i = 0; i < ps.size(); ++i) {
+      const cd st = m.stationary(f, ps[i], {ps[i]}, {}).rail(0);
+      EXPECT_LT(rel(r.rail(i), st), 1e-4) << "f=" << f << " p=" << ps[i];
+    }
+  }
+}
