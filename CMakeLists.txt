@@ -46,6 +46,10 @@ if(SLABTRACK_PYTHON)
   install(TARGETS _core LIBRARY DESTINATION slabtrack)
 endif()
 
+# ---------------------------------------------------------------- benchmarks
+add_executable(bench_core benchmarks/bench_core.cpp)
+target_link_libraries(bench_core PRIVATE slabtrack_core)
+
 # ---------------------------------------------------------------- C++ tests
 if(SLABTRACK_TESTS)
   find_package(GTest)

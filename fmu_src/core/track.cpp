@@ -88,7 +88,11 @@ StationaryResult TrackModel::stationary(double f, double x_load, const std::vect
   const auto sup = support_->at(w);
   const bool refresh = !sup->local_in_cells();
   const cd kp = fastener_stiffness(w);
-  const int nr = static_cast<int>(x_rail.size()), ns = static_cast<int>(x_slab.size());
+  // The rail point receptance at the load is always computed as well (output 0): it is the scale
+  // against which convergence of every output is judged (see kReferenceFloor).
+  std::vector<double> xr = {x_load};
+  xr.insert(xr.end(), x_rail.begin(), x_rail.end());
+  const int nr = static_cast<int>(xr.size()), ns = static_cast<int>(x_slab.size());
 
   FloquetPoint fp;
   Eigen::VectorXcd rhs(N), R(N);
@@ -100,8 +104,8 @@ StationaryResult TrackModel::stationary(double f, double x_load, const std::vect
     for (int k = 0; k < N; ++k) rhs(k) = G(a[k] - x_load);
     R = fp.lu.solve(rhs);
     for (int i = 0; i < nr; ++i) {
-      cd u = G(x_rail[i] - x_load);
-      for (int k = 0; k < N; ++k) u -= R(k) * G(x_rail[i] - a[k]);
+      cd u = G(xr[i] - x_load);
+      for (int k = 0; k < N; ++k) u -= R(k) * G(xr[i] - a[k]);
       sum_r(i) += u;
     }
     for (int i = 0; i < ns; ++i) {
@@ -109,24 +113,49 @@ StationaryResult TrackModel::stationary(double f, double x_load, const std::vect
       sum_s(i) += (row * R)(0);
     }
   };
+  // Each output converges to rel_tol relative to itself, but an output more than 60 dB below the
+  // rail point receptance is only converged to rel_tol * kReferenceFloor of that receptance: far
+  // transfer responses are cancellations of the integrand, resolved only to rounding, and near the
+  // free-rail poles of a lightly damped rail (low frequencies) rounding is amplified: measured noise
+  // about 1e-12 of the point receptance at 2 Hz on the default track.
+  constexpr double kReferenceFloor = 1e-3;
+  auto change = [&](const Eigen::VectorXcd& cur, const Eigen::VectorXcd& prev, double scale) {
+    double worst = 0.0;
+    for (Eigen::Index i = 0; i < cur.size(); ++i) {
+      const double ref = std::max({std::abs(cur(i)), kReferenceFloor * scale, 1e-300});
+      worst = std::max(worst, std::abs(cur(i) - prev(i)) / ref);
+    }
+    return worst;
+  };
 
   // Trapezoidal rule on the periodic integrand over [-pi/L, pi/L): u = (L/2pi) int = mean of nodes.
   int M = std::max(2, opt.min_points);
   for (int j = 0; j < M; ++j) add_node(-kPi / L + 2.0 * kPi / L * j / M);
   Eigen::VectorXcd prev_r = sum_r / M, prev_s = sum_s / M;
   StationaryResult out;
+  double last_change = std::numeric_limits<double>::infinity();
+  double att = std::numeric_limits<double>::infinity();
+  for (const cd& q : cell_bloch_wavenumbers(p_, rail_, w)) att = std::min(att, std::abs(q.imag()));
+  constexpr double kPoleDistances = 16.0;
+  const double stagnation_points = std::max(2048.0, kPoleDistances / std::max(att * L, 1e-12));
   while (true) {
     const int M2 = 2 * M;
     for (int j = 0; j < M; ++j) add_node(-kPi / L + 2.0 * kPi / L * (2 * j + 1) / M2);
     Eigen::VectorXcd cur_r = sum_r / M2, cur_s = sum_s / M2;
-    const double dr = nr ? (cur_r - prev_r).cwiseAbs().maxCoeff() / std::max(cur_r.cwiseAbs().maxCoeff(), 1e-300) : 0.0;
-    const double ds = ns ? (cur_s - prev_s).cwiseAbs().maxCoeff() / std::max(cur_s.cwiseAbs().maxCoeff(), 1e-300) : 0.0;
+    const double scale = std::abs(cur_r(0));
+    const double dr = change(cur_r, prev_r, scale), ds = change(cur_s, prev_s, scale);
     M = M2;
     prev_r = cur_r;
     prev_s = cur_s;
-    if ((dr <= opt.rel_tol && ds <= opt.rel_tol) || M >= opt.max_points) break;
+    const double worst = std::max(dr, ds);
+    if (worst <= opt.rel_tol || M >= opt.max_points) break;
+    // Geometric convergence shrinks the change many times per doubling once M exceeds a few times
+    // the inverse pole distance 1/(|Im q| L) of the least attenuated Bloch wave; beyond that, a
+    // change that no longer halves is rounding noise.
+    if (M >= stagnation_points && worst > 0.5 * last_change) break;
+    last_change = worst;
   }
-  out.rail = prev_r;
+  out.rail = prev_r.tail(nr - 1);
   out.slab = prev_s;
   out.points = M;
   return out;
@@ -202,7 +231,41 @@ cd free_rail_tail(const Beam& rail, double W, double v, double B) {
   return sum;
 }
 
+// exp(-i 2 pi n a_k / L), rows n = -H..H, columns k.
+Eigen::MatrixXcd harmonic_phases(const std::vector<double>& a, double L, int H) {
+  Eigen::MatrixXcd phase(2 * H + 1, a.size());
+  for (int n = -H; n <= H; ++n)
+    for (std::size_t k = 0; k < a.size(); ++k) phase(n + H, k) = std::exp(-kI * (2.0 * kPi * n * a[k] / L));
+  return phase;
+}
+
+// U_n(b) = (delta_n0 - (1/L) sum_k R_k exp(-i k_n a_k)) / D(k_n, w), k_n = b + 2 pi n / L, n = -H..H.
+template <class Out>
+void rail_harmonics(const Beam& rail, double b, double w, double L, const std::vector<double>& a,
+                    const Eigen::VectorXcd& R, const Eigen::MatrixXcd& phase, Out&& out) {
+  const int H = static_cast<int>(phase.rows() - 1) / 2;
+  Eigen::VectorXcd c(a.size());
+  for (std::size_t k = 0; k < a.size(); ++k) c(k) = R(k) * std::exp(-kI * (b * a[k])) / L;
+  const Eigen::VectorXcd S = phase * c;
+  for (int n = -H; n <= H; ++n) {
+    const double kn = b + 2.0 * kPi * n / L;
+    out(n + H) = ((n == 0 ? 1.0 : 0.0) - S(n + H)) / rail.dynamic_stiffness(kn, w);
+  }
+}
+
 }  // namespace
+
+MovingOptions TrackModel::resolved(const MovingOptions& opt, double W) const {
+  MovingOptions o = opt;
+  if (o.db == 0.0) {
+    constexpr double kPoleFraction = 0.45, kMinStep = 0.002, kMaxStep = 0.02;
+    double att = std::numeric_limits<double>::infinity();
+    if (W > 0.0)
+      for (const cd& q : cell_bloch_wavenumbers(p_, rail_, W)) att = std::min(att, std::abs(q.imag()));
+    o.db = std::clamp(kPoleFraction * att, kMinStep, kMaxStep);
+  }
+  return o;
+}
 
 MovingResult TrackModel::moving(double v, double f, const std::vector<double>& positions, int n_harmonics,
                                 const MovingOptions& opt) const {
@@ -220,19 +283,16 @@ MovingResult TrackModel::moving(double v, double f, const std::vector<double>& p
   std::vector<double> pcell(P);
   for (int i = 0; i < P; ++i) pcell[i] = locate(positions[i], L).s;
   const int NH = 2 * n_harmonics + 1;
-  const MovingGrid grid = moving_grid(rail_, W, v, opt);
+  const MovingGrid grid = moving_grid(rail_, W, v, resolved(opt, W));
 
-  // exp(-i 2 pi n a_k / L) for the harmonics.
-  Eigen::MatrixXcd phase(NH, N);
-  for (int n = -n_harmonics; n <= n_harmonics; ++n)
-    for (int k = 0; k < N; ++k) phase(n + n_harmonics, k) = std::exp(-kI * (2.0 * kPi * n * a[k] / L));
+  const Eigen::MatrixXcd phase = harmonic_phases(a, L, n_harmonics);
 
   MovingResult out;
   out.rail = Eigen::VectorXcd::Zero(P);
   out.slab = Eigen::VectorXcd::Zero(P);
   out.harmonics = Eigen::VectorXcd::Zero(NH);
   FloquetPoint fp;
-  Eigen::VectorXcd rhs(N), R(N), c(N), S(NH);
+  Eigen::VectorXcd rhs(N), R(N), U(NH);
   Eigen::RowVectorXcd row(N);
   std::unique_ptr<SupportAtFrequency> sup;
   Waves rw;
@@ -253,14 +313,8 @@ MovingResult TrackModel::moving(double v, double f, const std::vector<double>& p
     const cd D0 = rail_.dynamic_stiffness(b, w);
     for (int k = 0; k < N; ++k) rhs(k) = std::exp(kI * (b * a[k])) / D0;
     R = fp.lu.solve(rhs);
-    // Harmonics U_n(b) = (delta_n0 - (1/L) sum_k R_k exp(-i k_n a_k)) / D(k_n, w).
-    for (int k = 0; k < N; ++k) c(k) = R(k) * std::exp(-kI * (b * a[k])) / L;
-    S.noalias() = phase * c;
-    for (int n = -n_harmonics; n <= n_harmonics; ++n) {
-      const double kn = b + 2.0 * kPi * n / L;
-      const cd num = (n == 0 ? 1.0 : 0.0) - S(n + n_harmonics);
-      out.harmonics(n + n_harmonics) += h * num / rail_.dynamic_stiffness(kn, w);
-    }
+    rail_harmonics(rail_, b, w, L, a, R, phase, U);
+    out.harmonics += h * U;
     // Envelopes at the load positions (closed-form sums: no harmonic truncation).
     for (int i = 0; i < P; ++i) {
       const double pp = pcell[i];
@@ -295,18 +349,16 @@ MovingSpectrum TrackModel::moving_spectrum(double v, double f, int n_harmonics, 
   const auto& a = p_.fastener.positions;
   const int N = static_cast<int>(a.size());
   const int NH = 2 * n_harmonics + 1;
-  const MovingGrid grid = moving_grid(rail_, W, v, opt);
+  const MovingGrid grid = moving_grid(rail_, W, v, resolved(opt, W));
   const int nb = static_cast<int>(grid.b.size());
   MovingSpectrum out;
   out.b = Eigen::Map<const Eigen::VectorXd>(grid.b.data(), nb);
   out.weight = Eigen::Map<const Eigen::VectorXd>(grid.weight.data(), nb);
   out.omega = (W - v * out.b.array()).matrix();
   out.rail.resize(nb, NH);
-  Eigen::MatrixXcd phase(NH, N);
-  for (int n = -n_harmonics; n <= n_harmonics; ++n)
-    for (int k = 0; k < N; ++k) phase(n + n_harmonics, k) = std::exp(-kI * (2.0 * kPi * n * a[k] / L));
+  const Eigen::MatrixXcd phase = harmonic_phases(a, L, n_harmonics);
   FloquetPoint fp;
-  Eigen::VectorXcd rhs(N), R(N), c(N), S(NH);
+  Eigen::VectorXcd rhs(N), R(N);
   for (int j = 0; j < nb; ++j) {
     const double b = grid.b[j], w = out.omega(j);
     const auto sup = support_->at(w);
@@ -315,12 +367,7 @@ MovingSpectrum TrackModel::moving_spectrum(double v, double f, int n_harmonics, 
     const cd D0 = rail_.dynamic_stiffness(b, w);
     for (int k = 0; k < N; ++k) rhs(k) = std::exp(kI * (b * a[k])) / D0;
     R = fp.lu.solve(rhs);
-    for (int k = 0; k < N; ++k) c(k) = R(k) * std::exp(-kI * (b * a[k])) / L;
-    S.noalias() = phase * c;
-    for (int n = -n_harmonics; n <= n_harmonics; ++n) {
-      const double kn = b + 2.0 * kPi * n / L;
-      out.rail(j, n + n_harmonics) = ((n == 0 ? 1.0 : 0.0) - S(n + n_harmonics)) / rail_.dynamic_stiffness(kn, w);
-    }
+    rail_harmonics(rail_, b, w, L, a, R, phase, out.rail.row(j).transpose());
   }
   return out;
 }

@@ -224,10 +224,10 @@ NB_MODULE(_core, m) {
           [](const PyTrack& t, double x_load, const InArray& x, const InArray& f, double tol) { return t.receptance(x_load, x, f, true, tol); },
           "x_load"_a, "x_resp"_a, "freqs"_a, "rel_tol"_a = 1e-9,
           "Support (slab) displacement [m/N] at track positions x_resp for a unit force on the rail at x_load.")
-      .def("moving_load", &PyTrack::moving_load, "speed"_a, "freq"_a, "positions"_a, "n_harmonics"_a, "db"_a = 0.02,
+      .def("moving_load", &PyTrack::moving_load, "speed"_a, "freq"_a, "positions"_a, "n_harmonics"_a, "db"_a = 0.0,
            "b_fine"_a = 0.0, "octaves"_a = 4,
            "(rail, slab, harmonics): envelopes [m/N] at load positions in a cell, rail harmonics A_n, n=-H..H.")
-      .def("moving_spectrum", &PyTrack::moving_spectrum, "speed"_a, "freq"_a, "n_harmonics"_a, "db"_a = 0.02,
+      .def("moving_spectrum", &PyTrack::moving_spectrum, "speed"_a, "freq"_a, "n_harmonics"_a, "db"_a = 0.0,
            "b_fine"_a = 0.0, "octaves"_a = 4,
            "(b, weight, omega, U): fixed-frame content; u = (1/2pi) sum_j weight_j sum_n U[j,n] exp(i(k_n x + omega_j t)).")
       .def("dispersion", &PyTrack::dispersion, "freqs"_a,

@@ -167,3 +167,55 @@ TEST(Track, MovingLoadAtZeroSpeedEqualsStationary) {
     }
   }
 }
+
+TEST(Decay, En15461FormulaOnAnExponential) {
+  // |A(x)|^2 = exp(-2 g x) on the standard grid: the weighted sum approximates the integral
+  // (1 - exp(-2 g x_max)) / (2 g), so DR -> 8.686 g / (1 - exp(-2 g x_max)). The grid is coarse far
+  // away (up to 12 bays), where the weights are small: 2 % covers the quadrature error for g <= 0.5/m.
+  const double d = 0.65;
+  std::vector<double> x;
+  for (double m : en15461_distances()) x.push_back(m * d);
+  for (double g : {0.1, 0.5}) {
+    std::vector<double> a2;
+    for (double xi : x) a2.push_back(std::exp(-2 * g * xi));
+    const double expected = 8.686 * g / (1 - std::exp(-2 * g * x.back()));
+    EXPECT_NEAR(en15461_decay(x, a2) / expected, 1.0, 0.02) << g;
+  }
+  // Slow decay: the far, coarse points dominate; check the standard's weights written out by hand:
+  // dx_0 = (x_1 - x_0)/2, dx_n = (x_{n+1} - x_{n-1})/2, dx_last = x_last - x_{last-1}.
+  const double g = 0.02;
+  double sum = 0.0;
+  for (std::size_t n = 0; n < x.size(); ++n) {
+    const double dx = n == 0 ? 0.5 * (x[1] - x[0]) : (n + 1 == x.size() ? x[n] - x[n - 1] : 0.5 * (x[n + 1] - x[n - 1]));
+    sum += std::exp(-2 * g * x[n]) * dx;
+  }
+  std::vector<double> a2;
+  for (double xi : x) a2.push_back(std::exp(-2 * g * xi));
+  EXPECT_NEAR(en15461_decay(x, a2), 4.343 / sum, 1e-12);
+}
+
+TEST(Cell, StopBandStartsAtThePinnedPinnedFrequency) {
+  // Undamped Timoshenko rail on stiff discrete supports: below the pinned-pinned frequency a wave
+  // propagates (Im q = 0), just above it every wave is attenuated (first stop band). Closed form:
+  // lower root of m rhoI w^4 - [(kGA rhoI + m EI)(pi/d)^2 + m kGA] w^2 + kGA EI (pi/d)^4 = 0.
+  TrackParams p = TrackParams::default_track();
+  p.support = SupportType::Sleepers;
+  p.rail.loss_factor = 0.0;
+  p.fastener.loss_factor = 0.0;
+  p.sleeper.ballast_loss_factor = 0.0;
+  p.fastener.positions = {0.325};
+  p.cell_length = 0.65;
+  const BeamSection s = rail_section(p.rail);
+  const double k = kPi / p.cell_length;
+  const double A = s.rhoA * s.rhoI, B = -((s.kGA * s.rhoI + s.rhoA * s.EI) * k * k + s.rhoA * s.kGA),
+               C = s.kGA * s.EI * k * k * k * k;
+  const double w2 = (-B - std::sqrt(B * B - 4 * A * C)) / (2 * A);
+  const double fpp = std::sqrt(w2) / (2 * kPi);
+  EXPECT_NEAR(fpp, 945.0, 3.0);  // PHYSICS_NOTES 3.2: 945 Hz for kappa = 0.4, d = 0.65 m
+  const TrackModel m(p);
+  const auto below = m.bloch_wavenumbers(0.99 * fpp);
+  const auto above = m.bloch_wavenumbers(1.005 * fpp);
+  EXPECT_LT(std::abs(below[0].imag()), 1e-6);        // a propagating wave
+  EXPECT_GT(std::abs(above[0].imag()), 1e-3);        // all attenuated in the stop band
+  EXPECT_NEAR(std::abs(below[0].real()), kPi / p.cell_length, 0.2);  // near the zone edge
+}
