@@ -80,6 +80,13 @@ cd FreeFreeSlab::displacement(const Point& at, const Point& load, const Eigen::V
 
 namespace {
 
+// int_0^l exp(-i z y) dy = (1 - exp(-i z l)) / (i z), with its series near z l = 0.
+cd exp_integral(cd z, double l) {
+  const cd u = -kI * z * l;
+  if (std::abs(u) < 1e-4) return l * (1.0 + u / 2.0 + u * u / 6.0);
+  return (std::exp(u) - 1.0) / (-kI * z);
+}
+
 // ------------------------------------------------------------------ separate slabs
 class SeparateSlabs final : public Support {
  public:
@@ -119,6 +126,34 @@ class SeparateSlabs final : public Support {
       for (int l = 0; l < row.size(); ++l) row(l) = phase * slab_.displacement(at, pts_[l], coef_[l]);
     }
     bool local_in_cells() const override { return true; }
+    void harmonics(double b, const Eigen::VectorXcd& R, Eigen::Ref<Eigen::VectorXcd> out) const override {
+      // The slab of cell 0 carries w(y) = sum_l R_l [sum_r A_r exp(-i q_r |y - a_l|) + C_rl exp(-i q_r y)
+      // + D_rl exp(-i q_r (Ls - y))] on [0, Ls]; nothing in the gap. Integrals of exponentials, each
+      // written with factors of magnitude <= 1.
+      const int H = static_cast<int>(out.size() - 1) / 2;
+      const Waves& wv = slab_.waves();
+      const double Ls = s_.Ls_, L = s_.L_;
+      for (int n = -H; n <= H; ++n) {
+        const double k = b + 2.0 * kPi * n / L;
+        cd sum = 0.0;
+        for (int r = 0; r < 2; ++r) {
+          const cd q = wv.q[r];
+          const cd aL = std::exp(-kI * q * Ls), eL = std::exp(-kI * k * Ls);
+          const cd IC = exp_integral(q + k, Ls);                         // int exp(-i q y) exp(-i k y)
+          const cd ID = (q - k == cd(0.0)) ? Ls * eL : (eL - aL) / (kI * (q - k));  // int exp(-iq(Ls-y)) exp(-iky)
+          for (int l = 0; l < static_cast<int>(R.size()); ++l) {
+            const double al = s_.a_[l];
+            const cd ea = std::exp(-kI * k * al);
+            // int_0^al exp(-i q (al - y)) exp(-i k y) dy = exp(-i k al) int_0^al exp(-i (q - k) u) du
+            const cd left = ea * exp_integral(q - k, al);
+            // int_al^Ls exp(-i q (y - al)) exp(-i k y) dy = exp(-i k al) int_0^(Ls-al) exp(-i (q + k) u) du
+            const cd right = ea * exp_integral(q + k, Ls - al);
+            sum += R(l) * (wv.A[r] * (left + right) + coef_[l](r) * IC + coef_[l](2 + r) * ID);
+          }
+        }
+        out(n + H) = sum / L;
+      }
+    }
 
    private:
     const SeparateSlabs& s_;
@@ -148,7 +183,8 @@ class ContinuousSlab final : public Support {
   class AtW final : public SupportAtFrequency {
    public:
     AtW(const ContinuousSlab& s, double w)
-        : s_(s), waves_(s.beam_.waves(w, spring_stiffness(s.layer_.stiffness_per_length, s.layer_.loss_factor, s.layer_.dashpot_per_length, w))) {}
+        : s_(s), waves_(s.beam_.waves(w, spring_stiffness(s.layer_.stiffness_per_length, s.layer_.loss_factor, s.layer_.dashpot_per_length, w))),
+          w_(w), ks_(spring_stiffness(s.layer_.stiffness_per_length, s.layer_.loss_factor, s.layer_.dashpot_per_length, w)) {}
     void fastener_matrix(double b, Eigen::MatrixXcd& H) const override {
       const LatticeSum G(waves_, b, s_.L_);
       const int N = static_cast<int>(s_.a_.size());
@@ -161,10 +197,23 @@ class ContinuousSlab final : public Support {
       for (int l = 0; l < row.size(); ++l) row(l) = G(x - s_.a_[l]);
     }
     bool local_in_cells() const override { return false; }
+    void harmonics(double b, const Eigen::VectorXcd& R, Eigen::Ref<Eigen::VectorXcd> out) const override {
+      // w(x) = sum_l R_l G_s(x - a_l) and G_s = (1/L) sum_n exp(i k_n xi) / D_s(k_n):
+      // W_n = (1/L) sum_l R_l exp(-i k_n a_l) / D_s(k_n, w).
+      const int H = static_cast<int>(out.size() - 1) / 2;
+      for (int n = -H; n <= H; ++n) {
+        const double k = b + 2.0 * kPi * n / s_.L_;
+        cd sum = 0.0;
+        for (int l = 0; l < static_cast<int>(R.size()); ++l) sum += R(l) * std::exp(-kI * (k * s_.a_[l]));
+        out(n + H) = sum / (s_.L_ * s_.beam_.dynamic_stiffness(k, w_, ks_));
+      }
+    }
 
    private:
     const ContinuousSlab& s_;
     Waves waves_;
+    double w_ = 0.0;
+    cd ks_ = 0.0;
   };
 
   std::unique_ptr<SupportAtFrequency> at(double w) const override { return std::make_unique<AtW>(*this, w); }
@@ -211,6 +260,15 @@ class Sleepers final : public Support {
       row(best_l) = h_ * std::exp(kI * (b * s_.L_ * (c.cell + best_j)));
     }
     bool local_in_cells() const override { return true; }
+    void harmonics(double b, const Eigen::VectorXcd& R, Eigen::Ref<Eigen::VectorXcd> out) const override {
+      const int H = static_cast<int>(out.size() - 1) / 2;
+      for (int n = -H; n <= H; ++n) {
+        const double k = b + 2.0 * kPi * n / s_.L_;
+        cd sum = 0.0;
+        for (int l = 0; l < static_cast<int>(R.size()); ++l) sum += h_ * R(l) * std::exp(-kI * (k * s_.a_[l]));
+        out(n + H) = sum / s_.L_;
+      }
+    }
 
    private:
     const Sleepers& s_;

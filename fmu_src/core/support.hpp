@@ -32,6 +32,11 @@ class SupportAtFrequency {
   virtual void response_row(double b, double x, Eigen::Ref<Eigen::RowVectorXcd> row) const = 0;
   /// True if H does not depend on b (separate slabs, sleepers).
   virtual bool local_in_cells() const = 0;
+  /// Spatial harmonics of the support field for fastener forces R (Floquet wavenumber b):
+  ///   W_n = (1/L) int_cell w(x) exp(-i k_n x) dx,  k_n = b + 2 pi n / L,  n = -H..H (out has 2H+1 rows),
+  /// so that w(x) = sum_n W_n exp(i k_n x). For sleepers the field is the sleeper displacements as
+  /// point values (a row of Dirac pulses), W_n = (1/L) sum_l w_l exp(-i k_n a_l) [m^2/N per m].
+  virtual void harmonics(double b, const Eigen::VectorXcd& R, Eigen::Ref<Eigen::VectorXcd> out) const = 0;
 };
 
 class Support {

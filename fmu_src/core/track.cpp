@@ -356,9 +356,10 @@ MovingSpectrum TrackModel::moving_spectrum(double v, double f, int n_harmonics, 
   out.weight = Eigen::Map<const Eigen::VectorXd>(grid.weight.data(), nb);
   out.omega = (W - v * out.b.array()).matrix();
   out.rail.resize(nb, NH);
+  out.slab.resize(nb, NH);
   const Eigen::MatrixXcd phase = harmonic_phases(a, L, n_harmonics);
   FloquetPoint fp;
-  Eigen::VectorXcd rhs(N), R(N);
+  Eigen::VectorXcd rhs(N), R(N), Sn(NH);
   for (int j = 0; j < nb; ++j) {
     const double b = grid.b[j], w = out.omega(j);
     const auto sup = support_->at(w);
@@ -368,6 +369,8 @@ MovingSpectrum TrackModel::moving_spectrum(double v, double f, int n_harmonics, 
     for (int k = 0; k < N; ++k) rhs(k) = std::exp(kI * (b * a[k])) / D0;
     R = fp.lu.solve(rhs);
     rail_harmonics(rail_, b, w, L, a, R, phase, out.rail.row(j).transpose());
+    sup->harmonics(b, R, Sn);
+    out.slab.row(j) = Sn.transpose();
   }
   return out;
 }

@@ -53,6 +53,9 @@ struct MovingSpectrum {
   Eigen::VectorXd weight;   ///< quadrature weights [rad/m]
   Eigen::VectorXd omega;    ///< W - b v [rad/s]
   Eigen::MatrixXcd rail;    ///< U_n(b_j) [m/N per (rad/m)], rows j, columns n = -H..H
+  /// The support field alike: w(x, t) = (1/2pi) sum_j weight_j sum_n S_n(b_j) exp(i (k_n x + omega_j t))
+  /// (see SupportAtFrequency::harmonics; for sleepers a row of point values).
+  Eigen::MatrixXcd slab;
 };
 
 class TrackModel {

@@ -150,14 +150,17 @@ class PyTrack {
     }
     const size_t nb_ = static_cast<size_t>(s.b.size()), nh = static_cast<size_t>(s.rail.cols());
     auto b = new_array<double>({nb_}), w = new_array<double>({nb_}), om = new_array<double>({nb_});
-    auto rail = new_array<cd>({nb_, nh});
+    auto rail = new_array<cd>({nb_, nh}), slab = new_array<cd>({nb_, nh});
     for (size_t j = 0; j < nb_; ++j) {
       b.data()[j] = s.b(j);
       w.data()[j] = s.weight(j);
       om.data()[j] = s.omega(j);
-      for (size_t n = 0; n < nh; ++n) rail.data()[j * nh + n] = s.rail(j, n);
+      for (size_t n = 0; n < nh; ++n) {
+        rail.data()[j * nh + n] = s.rail(j, n);
+        slab.data()[j * nh + n] = s.slab(j, n);
+      }
     }
-    return nb::make_tuple(b, w, om, rail);
+    return nb::make_tuple(b, w, om, rail, slab);
   }
 
   nb::ndarray<nb::numpy, cd> dispersion(const InArray& freqs) const {
@@ -229,7 +232,7 @@ NB_MODULE(_core, m) {
            "(rail, slab, harmonics): envelopes [m/N] at load positions in a cell, rail harmonics A_n, n=-H..H.")
       .def("moving_spectrum", &PyTrack::moving_spectrum, "speed"_a, "freq"_a, "n_harmonics"_a, "db"_a = 0.0,
            "b_fine"_a = 0.0, "octaves"_a = 4,
-           "(b, weight, omega, U): fixed-frame content; u = (1/2pi) sum_j weight_j sum_n U[j,n] exp(i(k_n x + omega_j t)).")
+           "(b, weight, omega, U, S): fixed-frame content of rail (U) and support (S); u = (1/2pi) sum_j weight_j sum_n U[j,n] exp(i(k_n x + omega_j t)).")
       .def("dispersion", &PyTrack::dispersion, "freqs"_a,
            "Bloch wavenumbers q [rad/m] (n_freq, n_waves) of waves exp(i(w t - q x)) decaying in +x (Im q <= 0).")
       .def("decay_rate", &PyTrack::decay_rate, "band_centres"_a, "x_ref"_a, "which"_a = "rail", "points_per_band"_a = 9,

@@ -33,6 +33,7 @@ __all__ = [
     "MovingLoadResult",
     "DecayRate",
     "Dispersion",
+    "MovingSpectrum",
     "DB_PER_NEPER",
     "EN15461_MAX_BAYS",
 ]
@@ -198,6 +199,32 @@ class Dispersion:
 # ----------------------------------------------------------------------------- Track
 
 
+@dataclass(frozen=True)
+class MovingSpectrum:
+    """Fixed-frame wavenumber-frequency content of a moving-load response (see Track.moving_spectrum).
+
+    ``b``, ``weight`` (rad/m, (n_b,)); ``omega`` (rad/s, (n_b,)); ``orders`` (2H+1,);
+    ``wavenumbers`` (rad/m, (n_b, 2H+1)); ``rail`` and ``slab`` (m/N per rad/m, (n_b, 2H+1)).
+    """
+
+    b: np.ndarray
+    weight: np.ndarray
+    omega: np.ndarray
+    orders: np.ndarray
+    wavenumbers: np.ndarray
+    rail: np.ndarray
+    slab: np.ndarray
+    speed: float
+    freq: float
+    cell_length: float
+
+    def field(self, which: str, x, t) -> complex:
+        """The rail ("rail") or support ("slab") field at track position x (m) and time t (s), m/N."""
+        amp = self.rail if which == "rail" else self.slab
+        phase = np.exp(1j * (self.wavenumbers * x + self.omega[:, None] * t))
+        return complex((self.weight[:, None] * amp * phase).sum() / (2.0 * np.pi))
+
+
 class Track:
     """An infinite periodic track (half track: one rail, half slabs) built from a :class:`TrackSpec`.
 
@@ -348,6 +375,31 @@ class Track:
             cell_length=cell,
             fastener_positions=fasteners,
         )
+
+    def moving_spectrum(self, speed: float, freq: float, n_harmonics: int | None = None) -> MovingSpectrum:
+        """Fixed-frame wavenumber-frequency content of the response to the moving unit load.
+
+        The rail field is ``u(x, t) = (1/2pi) sum_j weight[j] sum_n rail[j, n]
+        exp(i (wavenumbers[j, n] x + omega[j] t))`` and the support field alike with ``slab``
+        (for sleepers: point values at the sleepers). Component (j, n) vibrates at angular
+        frequency ``omega[j] = 2 pi freq - b[j] speed`` with axial wavenumber
+        ``wavenumbers[j, n] = b[j] + 2 pi n / L``: the input of a 2.5D radiation model. The grid
+        covers |b| <= b_max (320 rad/m or more): far beyond the acoustic wavenumbers.
+        """
+        speed = _scalar("speed", speed, "m/s", nonnegative=True)
+        freq = _scalar("freq", freq, "Hz", nonnegative=True)
+        if n_harmonics is None:
+            n_harmonics = 4 * len(self.fastener_positions)
+        n_harmonics = _count("n_harmonics", n_harmonics, minimum=0)
+        b, weight, omega, rail, slab = _call_core(self._core, self._model.moving_spectrum, speed, freq,
+                                                  n_harmonics)
+        orders = np.arange(-n_harmonics, n_harmonics + 1)
+        b = np.asarray(b, dtype=float)
+        return MovingSpectrum(
+            b=b, weight=np.asarray(weight, dtype=float), omega=np.asarray(omega, dtype=float),
+            orders=orders, wavenumbers=b[:, None] + 2.0 * np.pi * orders[None, :] / self.cell_length,
+            rail=np.asarray(rail, dtype=complex), slab=np.asarray(slab, dtype=complex),
+            speed=speed, freq=freq, cell_length=self.cell_length)
 
     def critical_speed(self) -> float:
         """Lowest critical speed of the track, m/s."""

@@ -205,3 +205,25 @@ def test_critical_speed_is_physical():
     assert 300.0 < v < 2000.0
     with pytest.raises(ValueError, match="speed"):
         t.moving_load(1.01 * v, 100.0, [0.0])
+
+
+# The fixed-frame spectrum is the raw wavenumber integrand: it omits the free-rail tail beyond
+# |b| = 320 rad/m (~2e-3 of the load-point response, and no radiation at all there), and its
+# harmonic series converges like 1/H at the slab's discontinuities (ends, gap) and fastener kinks.
+SPECTRUM_RAIL_TOL = 5e-3
+SPECTRUM_SLAB_TOL = {"separate_slabs": 1e-2, "continuous_slab": 1e-3}
+
+
+@pytest.mark.parametrize("support", ["separate_slabs", "continuous_slab"])
+def test_fixed_frame_spectrum_rebuilds_the_moving_frame_envelope(support):
+    """Summing the (b, n) components at the load position x = v t gives the envelope back."""
+    t = Track(Track.default().spec.with_changes({"support.type": support}))
+    v, f, H = 83.33, 500.0, 100
+    sp = t.moving_spectrum(v, f, H)
+    for p in (3.225, 1.1):
+        m = t.moving_load(v, f, [p])
+        carrier = np.exp(-2j * np.pi * f * p / v)
+        rail = sp.field("rail", p, p / v) * carrier
+        slab = sp.field("slab", p, p / v) * carrier
+        assert abs(rail - m.rail[0]) < SPECTRUM_RAIL_TOL * abs(m.rail[0])
+        assert abs(slab - m.slab[0]) < SPECTRUM_SLAB_TOL[support] * abs(m.slab[0])
