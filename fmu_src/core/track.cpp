@@ -196,7 +196,7 @@ MovingGrid moving_grid(const Beam& rail, double W, double v, const MovingOptions
   add_piece(pieces, -B1, B1, opt.db, split, bstar);
   double lo = B1, h = opt.db;
   for (int k = 0; k < opt.octaves; ++k) {
-    h *= 2.0;
+    h *= opt.octave_growth;
     add_piece(pieces, lo, 2.0 * lo, h, split, bstar);
     add_piece(pieces, -2.0 * lo, -lo, h, split, bstar);
     lo *= 2.0;

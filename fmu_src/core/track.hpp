@@ -31,6 +31,7 @@ struct MovingOptions {
   double db = 0.0;
   double b_fine = 0.0;   ///< [rad/m]; 0 = automatic: max(20, 3 |Re q_rail(W)|)
   int octaves = 4;
+  double octave_growth = 2.0;  ///< step ratio from one octave to the next (>= 1)
 };
 
 struct StationaryResult {
