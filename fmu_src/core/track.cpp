@@ -98,14 +98,26 @@ StationaryResult TrackModel::stationary(double f, double x_load, const std::vect
   Eigen::VectorXcd rhs(N), R(N);
   Eigen::RowVectorXcd row(N);
   Eigen::VectorXcd sum_r = Eigen::VectorXcd::Zero(nr), sum_s = Eigen::VectorXcd::Zero(ns);
+  // Load and response points resolved into (cell, local coordinate): G(x - y) = z^(jx - jy) G(sx - sy),
+  // and G(sx - sy) for two points of the cell is a product of per-point factors (LatticeSum::between).
+  const CellPoint c0 = locate(x_load, L);
+  std::vector<CellPoint> cr(nr);
+  for (int i = 0; i < nr; ++i) cr[i] = locate(xr[i], L);
   auto add_node = [&](double b) {
     const LatticeSum G(rw, b, L);
     fp.build(G, *sup, a, kp, b, refresh);
-    for (int k = 0; k < N; ++k) rhs(k) = G(a[k] - x_load);
+    const LatticeSum::Point p0 = G.point(c0.s);
+    const cd z = G.z();
+    const cd zinv0 = std::pow(z, -c0.cell);
+    for (int k = 0; k < N; ++k) rhs(k) = zinv0 * G.between(fp.fp[k], p0);
     R = fp.lu.solve(rhs);
     for (int i = 0; i < nr; ++i) {
-      cd u = G(xr[i] - x_load);
-      for (int k = 0; k < N; ++k) u -= R(k) * G(xr[i] - a[k]);
+      const LatticeSum::Point px = G.point(cr[i].s);
+      const cd zx = std::pow(z, cr[i].cell);
+      cd u = zx * zinv0 * G.between(px, p0);
+      cd sum = 0.0;
+      for (int k = 0; k < N; ++k) sum += R(k) * G.between(px, fp.fp[k]);
+      u -= zx * sum;
       sum_r(i) += u;
     }
     for (int i = 0; i < ns; ++i) {
