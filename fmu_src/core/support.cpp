@@ -114,7 +114,9 @@ class SeparateSlabs final : public Support {
       // Slab coordinate under x; in a joint gap, the nearer slab end.
       CellPoint c = locate(x, s_.L_);
       if (c.s > s_.Ls_) {
-        if (c.s - s_.Ls_ <= s_.L_ - c.s) {
+        // Ties (mid-gap, up to rounding of x - j L) go to the slab behind, whatever the cell index.
+        const double tie = 1e-9 * s_.L_;
+        if (c.s - s_.Ls_ <= s_.L_ - c.s + tie) {
           c.s = s_.Ls_;
         } else {
           c.s = 0.0;

@@ -307,6 +307,8 @@ class Track:
 
         Slab displacement at track positions ``s_resp`` (m, scalar or (n_s,)) for a unit
         harmonic force on the rail at ``x_load`` (m), frequencies ``freqs`` (Hz > 0).
+        A position in a joint gap (separate slabs) gives the nearer slab end (mid-gap: the slab
+        behind); for sleepers, the nearest sleeper.
         """
         x_load = _scalar("x_load", x_load, "m")
         s_resp = _array_1d("s_resp", s_resp, "m")
@@ -349,7 +351,9 @@ class Track:
         response is periodic in the load position with period ``cell_length``, so
         positions are reduced modulo the cell length before the call and reported as
         given. ``n_harmonics`` N (default 4 * number of fasteners per cell): orders
-        -N..N of the harmonics returned.
+        -N..N of the harmonics returned. ``.slab`` is the support displacement under the load;
+        over a joint gap it is that of the nearer slab end (mid-gap: the slab behind), for
+        sleepers that of the nearest sleeper.
         """
         speed = _scalar("speed", speed, "m/s", nonnegative=True)
         freq = _scalar("freq", freq, "Hz", nonnegative=True)

@@ -219,3 +219,18 @@ TEST(Cell, StopBandStartsAtThePinnedPinnedFrequency) {
   EXPECT_GT(std::abs(above[0].imag()), 1e-3);        // all attenuated in the stop band
   EXPECT_NEAR(std::abs(below[0].real()), kPi / p.cell_length, 0.2);  // near the zone edge
 }
+
+TEST(Track, TranslationByWholeCellsIncludingMidGapPoints) {
+  // u(x + jL; x0 + jL) = u(x; x0). A slab point exactly mid-gap (6.475 m) takes the slab behind it,
+  // whatever rounding x - j L suffers in cell j.
+  const TrackModel m(TrackParams::default_track());
+  const double L = m.cell_length();
+  for (double f : {250.0, 1000.0}) {
+    const auto a = m.stationary(f, 3.225, {4.0}, {6.475, 2.0});
+    for (int j : {-1, 2, 3}) {
+      const auto b = m.stationary(f, 3.225 + j * L, {4.0 + j * L}, {6.475 + j * L, 2.0 + j * L});
+      EXPECT_LT(std::abs(a.rail(0) - b.rail(0)), 1e-8 * std::abs(a.rail(0)));
+      for (int i = 0; i < 2; ++i) EXPECT_LT(std::abs(a.slab(i) - b.slab(i)), 1e-7 * std::abs(a.slab(i))) << f << " " << j;
+    }
+  }
+}

@@ -73,7 +73,9 @@ elements per bay and slab p=5 at spacing/16, 100 Hz - 5 kHz):
   fastener, mid-bay, inside a bay; incl. 950 Hz and 2600 Hz); halving h changes the
   2.6-5 kHz receptances by <= 3e-4 (test_mesh_convergence_at_5kHz);
 * slab p=5, ``slab_element_length = spacing/4``: slab receptance error <= 2e-5 below 2 kHz,
-  <= 4e-4 to 5 kHz; effect on the rail < 1e-7;
+  <= 4e-4 to 5 kHz at typical points, but up to 1e-2 at deep minima of the slab response
+  (|H| ~ 1e-14 m/N, e.g. 4.6 kHz; measured in tests/python/test_fe_validation.py); effect on the
+  rail < 1e-7;
 * nodes exactly at fasteners, slab ends (rail and slab), ``extra_nodes`` and, in
   ``frequency_response``, at the load and response points (mesh rebuilt and cached; pass
   frequently used points as ``extra_nodes`` to avoid rebuilding, ~0.2 s each).
@@ -90,7 +92,8 @@ absorbers (worst just below the 945 Hz stop band):
 
     default track:         21 cells 1.7e-2 | 31 cells 1.5e-3 (no absorbers 9.1e-3) | 41 cells 1.6e-4
     pad loss factor 0.1:   21 cells 2.1e-2 | 31 cells 2.5e-3 (no absorbers 3.1e-2) | 41 cells 6.2e-4
-    continuous slab / sleepers, 31 cells: 2.2e-3 / 2.4e-3
+    continuous slab / sleepers, 31 cells: 2.2e-3 / 2.4e-3 (rail); the continuous slab's own
+    response under the load changes by up to 3.2e-2 (1.55 kHz) from 31 to 91 cells: use 61.
 
 so the default 31 cells are adequate at the 2 % level with margin; use 41 for lighter
 damping.  (A slab point at a slab end changes by up to 1 % *relative*, but only where its
