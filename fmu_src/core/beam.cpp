@@ -103,22 +103,30 @@ LatticeSum::Point LatticeSum::point(double x) const {
   return p;
 }
 
+namespace {
+// Beyond this |Im q| L the factors exp(-i q x) and their inverses would under- or overflow (e^-745):
+// such a wave is evaluated with exponentials of the differences instead.
+constexpr double kFactorLimit = 600.0;
+}  // namespace
+
 cd LatticeSum::between(const Point& p, const Point& a) const {
   // xi = p.x - a.x in (-L, L). For xi >= 0: exp(-i q xi) = E_p/E_a, exp(-i q (L - xi)) = aL E_a/E_p.
   // For xi < 0, G(xi) = G(xi + L)/z with exp(-i q (xi + L)) = aL E_p/E_a, exp(-i q (-xi)) = E_a/E_p.
   cd sum = 0.0;
-  if (p.x >= a.x) {
-    for (int r = 0; r < 2; ++r) {
-      const cd pa = p.E[r] * a.Einv[r], ap = a.E[r] * p.Einv[r];
-      sum += c_left_[r] * pa + c_right_[r] * (aL_[r] * ap);
-    }
-    return sum;
-  }
+  const bool after = p.x >= a.x;
   for (int r = 0; r < 2; ++r) {
-    const cd pa = p.E[r] * a.Einv[r], ap = a.E[r] * p.Einv[r];
-    sum += c_left_[r] * (aL_[r] * pa) + c_right_[r] * ap;
+    cd pa, ap;  // exp(-i q (xp - xa)) and exp(-i q (xa - xp))
+    if (std::abs(waves_.q[r].imag()) * L_ > kFactorLimit) {
+      pa = std::exp(-kI * waves_.q[r] * (p.x - a.x));
+      ap = std::exp(-kI * waves_.q[r] * (a.x - p.x));
+    } else {
+      pa = p.E[r] * a.Einv[r];
+      ap = a.E[r] * p.Einv[r];
+    }
+    if (after) sum += c_left_[r] * pa + c_right_[r] * (aL_[r] * ap);
+    else sum += c_left_[r] * (aL_[r] * pa) + c_right_[r] * ap;
   }
-  return sum / z_;
+  return after ? sum : sum / z_;
 }
 
 cd LatticeSum::reduced(double xi0) const {

@@ -18,7 +18,7 @@ namespace slabtrack {
 /// from, so it stays well conditioned for long segments.
 Eigen::Matrix4cd segment_stiffness(const Beam& beam, double l, double w, cd s);
 
-/// The Bloch wavenumbers q [rad/m] (exp(i(w t - q x)), Im q <= 0, Re q in (-pi/L, pi/L]) of the
+/// The Bloch wavenumbers q [rad/m] (exp(i(w t - q x)), Im q <= 0, Re q in [-pi/L, pi/L)) of the
 /// track at w [rad/s], sorted by attenuation.
 std::vector<cd> cell_bloch_wavenumbers(const TrackParams& p, const Beam& rail, double w);
 

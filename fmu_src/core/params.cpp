@@ -51,11 +51,11 @@ void validate(const TrackParams& p) {
     if (p.slab.length > L + 1e-12)
       throw ParameterError("slab.length", "a slab no longer than the cell length " + std::to_string(L) + " m", p.slab.length);
     hi = p.slab.length;
-    where = "on the slab [0, slab.length = " + std::to_string(p.slab.length) + " m]";
+    where = "on the slab [0, slab.length = " + std::to_string(p.slab.length) + " m] and before the cell end";
   }
   double prev = -std::numeric_limits<double>::infinity();
   for (double a : p.fastener.positions) {
-    const bool inside = std::isfinite(a) && a >= 0.0 && (p.support == SupportType::SeparateSlabs ? a <= hi : a < hi);
+    const bool inside = std::isfinite(a) && a >= 0.0 && a < L && (p.support == SupportType::SeparateSlabs ? a <= hi : a < hi);
     if (!inside) throw ParameterError("fastener.positions", "every fastener " + where, a);
     if (!(a > prev)) throw ParameterError("fastener.positions", "strictly increasing positions", a);
     prev = a;

@@ -160,7 +160,16 @@ StationaryResult TrackModel::stationary(double f, double x_load, const std::vect
     prev_r = cur_r;
     prev_s = cur_s;
     const double worst = std::max(dr, ds);
-    if (worst <= opt.rel_tol || M >= opt.max_points) break;
+    if (worst <= opt.rel_tol) break;
+    // At max_points a small residual change (rounding, slow geometric convergence of a very short
+    // cell) is accepted; a large one means the integrand has poles on the real axis.
+    constexpr double kUnconvergedChange = 1e-5;
+    if (M >= opt.max_points && worst <= kUnconvergedChange) break;
+    if (M >= opt.max_points) {
+      throw NumericalError("stationary wavenumber integral not converged at " + std::to_string(f) + " Hz with " +
+                           std::to_string(M) + " points (change " + std::to_string(worst) +
+                           "): a propagating free wave without damping? Give the track some damping.");
+    }
     // Geometric convergence shrinks the change many times per doubling once M exceeds a few times
     // the inverse pole distance 1/(|Im q| L) of the least attenuated Bloch wave; beyond that, a
     // change that no longer halves is rounding noise.
@@ -194,6 +203,7 @@ struct MovingGrid {
 MovingGrid moving_grid(const Beam& rail, double W, double v, const MovingOptions& opt) {
   if (!(opt.db > 0.0) || !std::isfinite(opt.db)) throw ParameterError("options.db", "a finite step > 0 rad/m", opt.db);
   if (opt.octaves < 0 || opt.octaves > 30) throw ParameterError("options.octaves", "an integer in [0, 30]", opt.octaves);
+  require_range("options.octave_growth", opt.octave_growth, 1.0, 16.0, "");
   double B1 = opt.b_fine;
   if (!(B1 > 0.0)) {
     B1 = 20.0;

@@ -87,7 +87,7 @@ class TrackModel {
   MovingSpectrum moving_spectrum(double v, double f, int n_harmonics, const MovingOptions& opt = {}) const;
 
   /// Free (Bloch) waves at f [Hz]: wavenumbers q [rad/m] of the waves exp(i(w t - q x)) that decay
-  /// in +x (Im q <= 0), Re q folded to (-pi/L, pi/L], sorted by increasing attenuation.
+  /// in +x (Im q <= 0), Re q folded to [-pi/L, pi/L), sorted by increasing attenuation.
   std::vector<cd> bloch_wavenumbers(double f) const;
 
   /// EN 15461 decay rate [dB/m] per one-third-octave band (centres [Hz]) of the rail ("rail") or

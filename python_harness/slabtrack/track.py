@@ -186,7 +186,7 @@ class Dispersion:
     """Free (Bloch) waves of the periodic track.
 
     ``freqs`` (n_freq,) Hz; ``wavenumbers`` (n_freq, n_waves) complex rad/m, waves
-    decaying in +x (Im b <= 0), Re b in (-pi/L, pi/L]; ``attenuation_db_per_m``
+    decaying in +x (Im b <= 0), Re b in [-pi/L, pi/L); ``attenuation_db_per_m``
     (n_freq, n_waves) = -8.686 Im b, dB/m; ``cell_length`` L, m.
     """
 

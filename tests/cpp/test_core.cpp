@@ -234,3 +234,25 @@ TEST(Track, TranslationByWholeCellsIncludingMidGapPoints) {
     }
   }
 }
+
+TEST(Numerics, NoUnderflowForStronglyEvanescentWaves) {
+  // |Im q| Ls ~ 10^3: the factors exp(-i q y) would underflow; the results must stay finite and
+  // agree with the direct exponentials.
+  SlabParams sp;
+  const Beam slab(slab_section(sp));
+  const FreeFreeSlab ff(slab, sp.length, cd(1.2e9, 0.24e9), 4e6);
+  const cd u = ff.receptance(6.15, 6.15);
+  EXPECT_TRUE(std::isfinite(u.real()) && std::isfinite(u.imag()));
+  const Beam rail = default_rail();
+  const Waves wv = rail.waves(4e6);
+  const LatticeSum G(wv, 0.3, 6.5);
+  const cd g1 = G.between(G.point(6.2), G.point(0.3)), g2 = G(6.2 - 0.3);
+  EXPECT_LT(rel(g1, g2), kIdentityTol);
+}
+
+TEST(Track, FastenerAtTheCellEndIsRefused) {
+  TrackParams p = TrackParams::default_track();
+  p.cell_length = p.slab.length;  // no gap
+  p.fastener.positions.back() = p.slab.length;
+  EXPECT_THROW(TrackModel{p}, ParameterError);
+}
