@@ -74,6 +74,7 @@ int main() {
     StationaryOptions fixed;
     fixed.min_points = M / 2;  // one doubling: M points exactly
     fixed.max_points = M;
+    fixed.rel_tol = 1e300;  // stop at M points: the brute force uses the same fixed grid
     const cd ref = model.stationary(f, x0, {x0}, {}, fixed).rail(0);
     long n = 256;
     cd bf = 0.0;

@@ -16,6 +16,17 @@ cd Beam::dynamic_stiffness(cd b, double w, cd s) const {
   return kga * b * b - section_.rhoA * w2 + s - kb * kb / (ei * b * b + kga - section_.rhoI * w2);
 }
 
+cd Beam::inverse_dynamic_stiffness(double b, double w, cd s) const {
+  const double w2 = w * w;
+  const cd ei = EI(w);
+  if (!section_.shear) return fast_inv(ei * (b * b * b * b) - section_.rhoA * w2 + s);
+  // 1/D = N/P with N = EI b^2 + kGA - rhoI w^2, P = (kGA b^2 - rhoA w^2 + s) N - (kGA b)^2: one division.
+  const cd kga = kGA(w);
+  const cd n = ei * (b * b) + kga - section_.rhoI * w2;
+  const cd kb = kga * b;
+  return fast_div(n, (kga * (b * b) - section_.rhoA * w2 + s) * n - kb * kb);
+}
+
 cd Beam::rotation_ratio(cd k, double w) const {
   if (!section_.shear) return -kI * k;
   const cd kga = kGA(w);
@@ -90,43 +101,9 @@ LatticeSum::LatticeSum(const Waves& waves, double b, double L)
     aL_[r] = a;
     c_left_[r] = waves.A[r] / (1.0 - a / z_);
     c_right_[r] = waves.A[r] * z_ / (1.0 - a * z_);
+    direct_[r] = std::abs(waves.q[r].imag()) * L > kFactorLimit;
   }
-}
-
-LatticeSum::Point LatticeSum::point(double x) const {
-  Point p;
-  p.x = x;
-  for (int r = 0; r < 2; ++r) {
-    p.E[r] = std::exp(-kI * waves_.q[r] * x);
-    p.Einv[r] = 1.0 / p.E[r];
-  }
-  return p;
-}
-
-namespace {
-// Beyond this |Im q| L the factors exp(-i q x) and their inverses would under- or overflow (e^-745):
-// such a wave is evaluated with exponentials of the differences instead.
-constexpr double kFactorLimit = 600.0;
-}  // namespace
-
-cd LatticeSum::between(const Point& p, const Point& a) const {
-  // xi = p.x - a.x in (-L, L). For xi >= 0: exp(-i q xi) = E_p/E_a, exp(-i q (L - xi)) = aL E_a/E_p.
-  // For xi < 0, G(xi) = G(xi + L)/z with exp(-i q (xi + L)) = aL E_p/E_a, exp(-i q (-xi)) = E_a/E_p.
-  cd sum = 0.0;
-  const bool after = p.x >= a.x;
-  for (int r = 0; r < 2; ++r) {
-    cd pa, ap;  // exp(-i q (xp - xa)) and exp(-i q (xa - xp))
-    if (std::abs(waves_.q[r].imag()) * L_ > kFactorLimit) {
-      pa = std::exp(-kI * waves_.q[r] * (p.x - a.x));
-      ap = std::exp(-kI * waves_.q[r] * (a.x - p.x));
-    } else {
-      pa = p.E[r] * a.Einv[r];
-      ap = a.E[r] * p.Einv[r];
-    }
-    if (after) sum += c_left_[r] * pa + c_right_[r] * (aL_[r] * ap);
-    else sum += c_left_[r] * (aL_[r] * pa) + c_right_[r] * ap;
-  }
-  return after ? sum : sum / z_;
+  zinv_ = std::conj(z_);  // |z| = 1 for real b
 }
 
 cd LatticeSum::reduced(double xi0) const {

@@ -43,6 +43,9 @@ class Beam {
   /// Requires w != 0 or s != 0 (a free beam has no static Green's function).
   Waves waves(double w, cd s = 0.0) const;
 
+  /// 1/D(b, w) for real b, with a single complex division [m^2/N].
+  cd inverse_dynamic_stiffness(double b, double w, cd s = 0.0) const;
+
   /// Ratio psi/w of the rotation field to the displacement field for a free wave exp(-i k x):
   /// Timoshenko psi = -i k kGA / (EI k^2 + kGA - rhoI w^2) w; Euler theta = w' = -i k w.
   cd rotation_ratio(cd k, double w) const;
@@ -75,9 +78,35 @@ class LatticeSum {
     double x = 0.0;
     std::array<cd, 2> E{}, Einv{};
   };
-  Point point(double x) const;
+  Point point(double x) const {
+    Point p;
+    p.x = x;
+    for (int r = 0; r < 2; ++r) {
+      p.E[r] = std::exp(-kI * waves_.q[r] * x);
+      p.Einv[r] = direct_[r] ? cd(0.0) : fast_inv(p.E[r]);
+    }
+    return p;
+  }
   /// G(p.x - a.x) for two points of the cell, from products of their factors (no exponentials).
-  cd between(const Point& p, const Point& a) const;
+  /// xi = p.x - a.x in (-L, L). For xi >= 0: exp(-i q xi) = E_p/E_a, exp(-i q (L - xi)) = aL E_a/E_p.
+  /// For xi < 0, G(xi) = G(xi + L)/z with exp(-i q (xi + L)) = aL E_p/E_a, exp(-i q (-xi)) = E_a/E_p.
+  cd between(const Point& p, const Point& a) const {
+    cd sum = 0.0;
+    const bool after = p.x >= a.x;
+    for (int r = 0; r < 2; ++r) {
+      cd pa, ap;  // exp(-i q (xp - xa)) and exp(-i q (xa - xp))
+      if (direct_[r]) {
+        pa = std::exp(-kI * waves_.q[r] * (p.x - a.x));
+        ap = std::exp(-kI * waves_.q[r] * (a.x - p.x));
+      } else {
+        pa = p.E[r] * a.Einv[r];
+        ap = a.E[r] * p.Einv[r];
+      }
+      if (after) sum += c_left_[r] * pa + c_right_[r] * (aL_[r] * ap);
+      else sum += c_left_[r] * (aL_[r] * pa) + c_right_[r] * ap;
+    }
+    return after ? sum : sum * zinv_;
+  }
   cd z() const { return z_; }
   double period() const { return L_; }
 
@@ -86,6 +115,11 @@ class LatticeSum {
   double L_;
   cd z_;
   std::array<cd, 2> c_left_{}, c_right_{}, aL_{};
+  cd zinv_;
+  // Waves with |Im q| L beyond kFactorLimit are evaluated with exponentials of differences: their
+  // factors exp(-i q x) would underflow in the products (|E|^2 < 1e-300).
+  static constexpr double kFactorLimit = 300.0;
+  std::array<bool, 2> direct_{};
 };
 
 /// Brute-force spectral series (1/L) sum_{|n|<=n_max} exp(i k_n xi) / D(k_n, w), for tests and

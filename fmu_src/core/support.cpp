@@ -49,6 +49,8 @@ FreeFreeSlab::Point FreeFreeSlab::point(double y) const {
   for (int r = 0; r < 2; ++r) {
     p.E[r] = std::exp(-kI * waves_.q[r] * y);
     p.F[r] = std::exp(-kI * waves_.q[r] * (Ls_ - y));
+    p.Einv[r] = std::exp(kI * waves_.q[r] * y);
+    p.Finv[r] = std::exp(kI * waves_.q[r] * (Ls_ - y));
   }
   return p;
 }
@@ -74,7 +76,7 @@ cd FreeFreeSlab::displacement(const Point& at, const Point& load, const Eigen::V
     // exp(-i q |y - y0|) as a ratio of two factors that decay towards it (magnitude <= 1), unless
     // the factors may underflow (|Im q| Ls beyond ~600): then directly.
     const cd g = std::abs(waves_.q[r].imag()) * Ls_ > 600.0 ? std::exp(-kI * waves_.q[r] * std::abs(at.y - load.y))
-                 : after ? at.E[r] / load.E[r] : at.F[r] / load.F[r];
+                 : after ? at.E[r] * load.Einv[r] : at.F[r] * load.Finv[r];
     u += waves_.A[r] * g + c(r) * at.E[r] + c(2 + r) * at.F[r];
   }
   return u;

@@ -64,7 +64,7 @@ class FreeFreeSlab {
   /// Point factors of y in [0, Ls]: E_r = exp(-i q_r y), F_r = exp(-i q_r (Ls - y)).
   struct Point {
     double y = 0.0;
-    std::array<cd, 2> E{}, F{};
+    std::array<cd, 2> E{}, F{}, Einv{}, Finv{};
   };
   Point point(double y) const;
   /// Coefficients (C1, C2, D1, D2) for a unit force at the load point.

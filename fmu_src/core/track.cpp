@@ -6,6 +6,7 @@
 
 #include "cell.hpp"
 #include "quadrature.hpp"
+#include "small_lu.hpp"
 
 namespace slabtrack {
 
@@ -58,7 +59,7 @@ cd TrackModel::fastener_stiffness(double w) const {
 //   (I / k_p + G_r(a_k - a_l) + H(a_k, a_l)) R = rhs.
 struct TrackModel::FloquetPoint {
   Eigen::MatrixXcd M, H;
-  Eigen::PartialPivLU<Eigen::MatrixXcd> lu;
+  SmallLU lu;
   std::vector<LatticeSum::Point> fp;  // the fasteners as lattice points
   void build(const LatticeSum& G, const SupportAtFrequency& sup, const std::vector<double>& a, cd kp, double b,
              bool refresh_support) {
@@ -271,7 +272,7 @@ void rail_harmonics(const Beam& rail, double b, double w, double L, const std::v
   const Eigen::VectorXcd S = phase * c;
   for (int n = -H; n <= H; ++n) {
     const double kn = b + 2.0 * kPi * n / L;
-    out(n + H) = ((n == 0 ? 1.0 : 0.0) - S(n + H)) / rail.dynamic_stiffness(kn, w);
+    out(n + H) = ((n == 0 ? 1.0 : 0.0) - S(n + H)) * rail.inverse_dynamic_stiffness(kn, w);
   }
 }
 
@@ -332,8 +333,8 @@ MovingResult TrackModel::moving(double v, double f, const std::vector<double>& p
     }
     const LatticeSum G(rw, b, L);
     fp.build(G, *sup, a, fastener_stiffness(w), b, refresh || v != 0.0);
-    const cd D0 = rail_.dynamic_stiffness(b, w);
-    for (int k = 0; k < N; ++k) rhs(k) = std::exp(kI * (b * a[k])) / D0;
+    const cd invD0 = rail_.inverse_dynamic_stiffness(b, w);
+    for (int k = 0; k < N; ++k) rhs(k) = std::exp(kI * (b * a[k])) * invD0;
     R = fp.lu.solve(rhs);
     rail_harmonics(rail_, b, w, L, a, R, phase, U);
     out.harmonics += h * U;
@@ -344,7 +345,7 @@ MovingResult TrackModel::moving(double v, double f, const std::vector<double>& p
       const cd back = std::exp(-kI * (b * pp));
       cd u = 0.0;
       for (int k = 0; k < N; ++k) u += R(k) * G.between(pt, fp.fp[k]);
-      out.rail(i) += h / D0 - ht * back * u;
+      out.rail(i) += h * invD0 - ht * back * u;
       sup->response_row(b, pp, row);
       out.slab(i) += ht * back * (row * R)(0);
     }
@@ -387,8 +388,8 @@ MovingSpectrum TrackModel::moving_spectrum(double v, double f, int n_harmonics, 
     const auto sup = support_->at(w);
     const LatticeSum G(rail_.waves(w), b, L);
     fp.build(G, *sup, a, fastener_stiffness(w), b, true);
-    const cd D0 = rail_.dynamic_stiffness(b, w);
-    for (int k = 0; k < N; ++k) rhs(k) = std::exp(kI * (b * a[k])) / D0;
+    const cd invD0 = rail_.inverse_dynamic_stiffness(b, w);
+    for (int k = 0; k < N; ++k) rhs(k) = std::exp(kI * (b * a[k])) * invD0;
     R = fp.lu.solve(rhs);
     rail_harmonics(rail_, b, w, L, a, R, phase, out.rail.row(j).transpose());
     sup->harmonics(b, R, Sn);

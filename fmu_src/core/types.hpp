@@ -29,6 +29,14 @@ class NumericalError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// 1/b and a/b without the C99 inf/NaN recovery of std::complex division (about 5x faster). For
+/// well-scaled values only: |b| between 1e-150 and 1e150 (all callers stay far inside that range).
+inline cd fast_inv(cd b) {
+  const double n = b.real() * b.real() + b.imag() * b.imag();
+  return {b.real() / n, -b.imag() / n};
+}
+inline cd fast_div(cd a, cd b) { return a * fast_inv(b); }
+
 /// sign of the angular frequency, with sgn(0) = 0.
 inline double sgn(double w) { return static_cast<double>((w > 0.0) - (w < 0.0)); }
 
