@@ -226,7 +226,7 @@ MovingGrid moving_grid(const Beam& rail, double W, double v, const MovingOptions
   }
   MovingGrid g;
   g.B = lo;
-  const double last_octave = opt.octaves > 0 ? 0.5 * lo : std::numeric_limits<double>::infinity();
+  const double last_octave = (opt.octaves > 0 && opt.tail_correction) ? 0.5 * lo : std::numeric_limits<double>::infinity();
   for (const Piece& p : pieces) {
     const double step = (p.hi - p.lo) / p.n;
     for (int j = 0; j < p.n; ++j) {

@@ -32,6 +32,7 @@ struct MovingOptions {
   double b_fine = 0.0;   ///< [rad/m]; 0 = automatic: max(20, 3 |Re q_rail(W)|)
   int octaves = 4;
   double octave_growth = 2.0;  ///< step ratio from one octave to the next (>= 1)
+  bool tail_correction = true;  ///< count the last octave twice for the fastener terms (O(1/B) tail)
 };
 
 struct StationaryResult {

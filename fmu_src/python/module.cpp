@@ -117,9 +117,10 @@ class PyTrack {
   }
 
   nb::tuple moving_load(double speed, double freq, const InArray& positions, int n_harmonics, double db,
-                        double b_fine, int octaves, double growth) const {
+                        double b_fine, int octaves, double growth, bool tail_correction) const {
     const std::vector<double> ps = to_vector(positions);
     slabtrack::MovingOptions opt;
+    opt.tail_correction = tail_correction;
     opt.db = db;
     opt.b_fine = b_fine;
     opt.octaves = octaves;
@@ -229,7 +230,7 @@ NB_MODULE(_core, m) {
           "x_load"_a, "x_resp"_a, "freqs"_a, "rel_tol"_a = 1e-9,
           "Support (slab) displacement [m/N] at track positions x_resp for a unit force on the rail at x_load.")
       .def("moving_load", &PyTrack::moving_load, "speed"_a, "freq"_a, "positions"_a, "n_harmonics"_a, "db"_a = 0.0,
-           "b_fine"_a = 0.0, "octaves"_a = 4, "octave_growth"_a = 2.0,
+           "b_fine"_a = 0.0, "octaves"_a = 4, "octave_growth"_a = 2.0, "tail_correction"_a = true,
            "(rail, slab, harmonics): envelopes [m/N] at load positions in a cell, rail harmonics A_n, n=-H..H.")
       .def("moving_spectrum", &PyTrack::moving_spectrum, "speed"_a, "freq"_a, "n_harmonics"_a, "db"_a = 0.0,
            "b_fine"_a = 0.0, "octaves"_a = 4,

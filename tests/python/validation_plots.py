@@ -144,3 +144,21 @@ def decay_plot(plt, name, title, bands, product, reference, disp_freqs=None, dis
     ax.legend(fontsize=8)
     fig.tight_layout()
     return _save(fig, name)
+
+
+@_guarded
+def moving_convergence(plt, B, curves, path="moving_load_convergence.png"):
+    """Error of the moving-load envelope (v = 0, against the stationary receptance) against the
+    wavenumber cut-off B, with and without the last-octave tail correction. ``curves``:
+    {label: errors}."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    for i, (label, err) in enumerate(curves.items()):
+        ax.loglog(B, err, "s--" if "without" in label else "o-", color=_COLOURS[i % len(_COLOURS)], label=label)
+    ax.loglog(B, 0.5 * curves[next(iter(curves))][0] * B[0] / B, ":", color="grey", label="slope 1/B")
+    ax.set_xlabel("wavenumber cut-off B (rad/m)")
+    ax.set_ylabel("relative error of the rail envelope")
+    ax.set_title("Moving-load integral: convergence in the cut-off (v = 0 vs stationary)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(PLOT_DIR / path, dpi=110)
