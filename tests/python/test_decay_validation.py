@@ -180,14 +180,17 @@ def _plot(res):
                extra=[("slab", NOMINAL_BANDS, res["prod_slab"].rate, res["fe_slab"])])
 
 
+def _assert_bands_agree(which, product, fe):
+    err = np.abs(product / fe - 1)
+    print(f"\n{which} decay rate (dB/m), band: slabtrack / FE / rel. diff\n" + "\n".join(
+        f"  {b:6.0f}: {p:.4f} / {f:.4f} / {e:.1e}" for b, p, f, e in zip(NOMINAL_BANDS, product, fe, err)))
+    assert err.max() < DECAY_TOL, (NOMINAL_BANDS[np.argmax(err)], err.max())
+
+
 def test_rail_decay_rate_vs_fe():
     res = _results()
     _plot(res)
-    err = np.abs(res["prod_rail"].rate / res["fe_rail"] - 1)
-    print("\nrail decay rate (dB/m), band: slabtrack / FE / rel. diff\n" + "\n".join(
-        f"  {b:6.0f}: {p:.4f} / {f:.4f} / {e:.1e}"
-        for b, p, f, e in zip(NOMINAL_BANDS, res["prod_rail"].rate, res["fe_rail"], err)))
-    assert err.max() < DECAY_TOL, (NOMINAL_BANDS[np.argmax(err)], err.max())
+    _assert_bands_agree("rail", res["prod_rail"].rate, res["fe_rail"])
 
 
 def test_decay_rate_is_formula_1_of_the_product_receptances():
@@ -205,8 +208,4 @@ def test_slab_decay_rate_vs_fe():
     slab end on the load side (the product's convention)."""
     res = _results()
     _plot(res)
-    err = np.abs(res["prod_slab"].rate / res["fe_slab"] - 1)
-    print("\nslab decay rate (dB/m), band: slabtrack / FE / rel. diff\n" + "\n".join(
-        f"  {b:6.0f}: {p:.4f} / {f:.4f} / {e:.1e}"
-        for b, p, f, e in zip(NOMINAL_BANDS, res["prod_slab"].rate, res["fe_slab"], err)))
-    assert err.max() < DECAY_TOL, (NOMINAL_BANDS[np.argmax(err)], err.max())
+    _assert_bands_agree("slab", res["prod_slab"].rate, res["fe_slab"])
