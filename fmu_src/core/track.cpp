@@ -305,6 +305,21 @@ MovingResult TrackModel::moving(double v, double f, const std::vector<double>& p
   // The envelope is L-periodic in the load position: reduce to [0, L).
   std::vector<double> pcell(P);
   for (int i = 0; i < P; ++i) pcell[i] = locate(positions[i], L).s;
+  // The fastener nearest each load position: index k and cell offset j (fastener k of cell j sits
+  // at a_k + j L and carries the force R_k z^j).
+  std::vector<int> near_k(P), near_j(P);
+  for (int i = 0; i < P; ++i) {
+    double best = std::numeric_limits<double>::infinity();
+    for (int j = -1; j <= 1; ++j)
+      for (int k = 0; k < N; ++k) {
+        const double d = std::abs(pcell[i] - (a[k] + j * L));
+        if (d < best) {
+          best = d;
+          near_k[i] = k;
+          near_j[i] = j;
+        }
+      }
+  }
   const int NH = 2 * n_harmonics + 1;
   const MovingGrid grid = moving_grid(rail_, W, v, resolved(opt, W));
 
@@ -314,6 +329,7 @@ MovingResult TrackModel::moving(double v, double f, const std::vector<double>& p
   out.rail = Eigen::VectorXcd::Zero(P);
   out.slab = Eigen::VectorXcd::Zero(P);
   out.harmonics = Eigen::VectorXcd::Zero(NH);
+  out.pad = Eigen::VectorXcd::Zero(P);
   FloquetPoint fp;
   Eigen::VectorXcd rhs(N), R(N), U(NH);
   Eigen::RowVectorXcd row(N);
@@ -348,6 +364,8 @@ MovingResult TrackModel::moving(double v, double f, const std::vector<double>& p
       out.rail(i) += h * invD0 - ht * back * u;
       sup->response_row(b, pp, row);
       out.slab(i) += ht * back * (row * R)(0);
+      const cd zj = near_j[i] == 0 ? cd(1.0) : (near_j[i] > 0 ? G.z() : std::conj(G.z()));
+      out.pad(i) += ht * back * R(near_k[i]) * zj;
     }
   }
   // Free-rail tail beyond the grid.
@@ -357,6 +375,7 @@ MovingResult TrackModel::moving(double v, double f, const std::vector<double>& p
   const double inv2pi = 1.0 / (2.0 * kPi);
   out.rail *= inv2pi;
   out.slab *= inv2pi;
+  out.pad *= inv2pi;
   out.harmonics *= inv2pi;
   out.points = static_cast<int>(grid.b.size());
   return out;

@@ -45,6 +45,9 @@ struct MovingResult {
   Eigen::VectorXcd rail;       ///< envelope u exp(-i W t) of the rail displacement at the load [m/N]
   Eigen::VectorXcd slab;       ///< envelope of the support displacement under the load [m/N]
   Eigen::VectorXcd harmonics;  ///< A_n(0), n = -H..H: rail envelope = sum_n A_n exp(i 2 pi n p / L)
+  /// Envelope of the force in the fastener nearest the load [N/N], positive compressing the pad
+  /// (pushing the rail up and the support down).
+  Eigen::VectorXcd pad;
   int points = 0;              ///< wavenumber points used
 };
 

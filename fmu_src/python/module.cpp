@@ -130,14 +130,15 @@ class PyTrack {
       nb::gil_scoped_release release;
       r = model_->moving(speed, freq, ps, n_harmonics, opt);
     }
-    auto rail = new_array<cd>({ps.size()}), slab = new_array<cd>({ps.size()});
+    auto rail = new_array<cd>({ps.size()}), slab = new_array<cd>({ps.size()}), pad = new_array<cd>({ps.size()});
     auto harm = new_array<cd>({static_cast<size_t>(r.harmonics.size())});
     for (size_t i = 0; i < ps.size(); ++i) {
       rail.data()[i] = r.rail(i);
       slab.data()[i] = r.slab(i);
+      pad.data()[i] = r.pad(i);
     }
     for (Eigen::Index i = 0; i < r.harmonics.size(); ++i) harm.data()[i] = r.harmonics(i);
-    return nb::make_tuple(rail, slab, harm);
+    return nb::make_tuple(rail, slab, harm, pad);
   }
 
   nb::tuple moving_spectrum(double speed, double freq, int n_harmonics, double db, double b_fine, int octaves) const {
@@ -231,7 +232,7 @@ NB_MODULE(_core, m) {
           "Support (slab) displacement [m/N] at track positions x_resp for a unit force on the rail at x_load.")
       .def("moving_load", &PyTrack::moving_load, "speed"_a, "freq"_a, "positions"_a, "n_harmonics"_a, "db"_a = 0.0,
            "b_fine"_a = 0.0, "octaves"_a = 4, "octave_growth"_a = 2.0, "tail_correction"_a = true,
-           "(rail, slab, harmonics): envelopes [m/N] at load positions in a cell, rail harmonics A_n, n=-H..H.")
+           "(rail, slab, harmonics, pad): envelopes [m/N] at load positions in a cell, rail harmonics A_n, n=-H..H, nearest-fastener force [N/N].")
       .def("moving_spectrum", &PyTrack::moving_spectrum, "speed"_a, "freq"_a, "n_harmonics"_a, "db"_a = 0.0,
            "b_fine"_a = 0.0, "octaves"_a = 4,
            "(b, weight, omega, U, S): fixed-frame content of rail (U) and support (S); u = (1/2pi) sum_j weight_j sum_n U[j,n] exp(i(k_n x + omega_j t)).")

@@ -240,6 +240,7 @@ def run_moving_load(track, args, out: Path) -> list:
         "position_m": res.positions,
         "rail_re_m_per_N": res.rail.real, "rail_im_m_per_N": res.rail.imag,
         "slab_re_m_per_N": res.slab.real, "slab_im_m_per_N": res.slab.imag,
+        "pad_re_N_per_N": res.pad.real, "pad_im_N_per_N": res.pad.imag,
     })
     _write_csv(paths["harmonics"], {
         "order": res.orders, "sideband_freq_Hz": res.sideband_freqs,
@@ -250,8 +251,10 @@ def run_moving_load(track, args, out: Path) -> list:
         "moving-load", track.spec,
         {"speed_m_per_s": res.speed, "freq_Hz": res.freq, "n_positions": args.positions,
          "n_harmonics": int(res.orders[-1])},
-        {"position": "m", "speed": "m/s", "freq": "Hz", "envelope": "m/N", "harmonics": "m/N"},
+        {"position": "m", "speed": "m/s", "freq": "Hz", "envelope": "m/N", "harmonics": "m/N",
+         "pad": "N/N"},
         {"position_m": res.positions, "rail_m_per_N": res.rail, "slab_m_per_N": res.slab,
+         "pad_N_per_N": res.pad,
          "orders": res.orders, "sideband_freq_Hz": res.sideband_freqs,
          "harmonics_m_per_N": res.harmonics},
         paths))

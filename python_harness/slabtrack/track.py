@@ -142,11 +142,13 @@ class MovingLoadResult:
     A_n of the rail envelope, ``rail(x) = sum_n A_n exp(2*pi*i*n*x/L)``, for the
     ``orders`` n = -N..N (ints); the contact point sees them at ``sideband_freqs`` =
     ``freq + n*speed/L`` Hz. ``speed`` m/s, ``freq`` Hz, ``cell_length`` L (m),
-    ``fastener_positions`` (m) within the cell.
+    ``fastener_positions`` (m) within the cell. ``pad`` (n_pos,) complex, N/N: envelope of
+    the force in the fastener nearest the load, positive compressing the pad.
     """
 
     rail: np.ndarray
     slab: np.ndarray
+    pad: np.ndarray
     harmonics: np.ndarray
     orders: np.ndarray
     positions: np.ndarray
@@ -364,12 +366,13 @@ class Track:
         n_harmonics = _count("n_harmonics", n_harmonics, minimum=0)
         cell = self.cell_length
         in_cell = np.ascontiguousarray(np.mod(positions, cell))
-        rail, slab, harmonics = _call_core(self._core, self._model.moving_load, speed, freq,
-                                           in_cell, n_harmonics)
+        rail, slab, harmonics, pad = _call_core(self._core, self._model.moving_load, speed, freq,
+                                                in_cell, n_harmonics)
         orders = np.arange(-n_harmonics, n_harmonics + 1)
         return MovingLoadResult(
             rail=np.asarray(rail, dtype=complex),
             slab=np.asarray(slab, dtype=complex),
+            pad=np.asarray(pad, dtype=complex),
             harmonics=np.asarray(harmonics, dtype=complex),
             orders=orders,
             positions=positions,

@@ -227,3 +227,19 @@ def test_fixed_frame_spectrum_rebuilds_the_moving_frame_envelope(support):
         slab = sp.field("slab", p, p / v) * carrier
         assert abs(rail - m.rail[0]) < SPECTRUM_RAIL_TOL * abs(m.rail[0])
         assert abs(slab - m.slab[0]) < SPECTRUM_SLAB_TOL[support] * abs(m.slab[0])
+
+
+@pytest.mark.parametrize("freq", [100.0, 950.0])
+def test_pad_force_envelope_equals_stationary_pad_force(freq):
+    """At v -> 0 the force in the fastener nearest the load is k_p (u_rail - w_slab) at that fastener
+    for a stationary load at the load position (two independent stationary receptances)."""
+    t = Track.default()
+    spec = t.spec
+    kp = spec["fastener.stiffness"] * (1 + 1j * spec["fastener.loss_factor"])
+    cases = [(3.55, 3.55), (3.30, 3.55), (6.40, 6.15), (0.05, 0.30)]  # (load position, nearest fastener)
+    m = t.moving_load(1e-3, freq, [p for p, _ in cases])
+    for i, (p, a) in enumerate(cases):
+        u = t.rail_receptance(p, [a], [freq])[0, 0]
+        w = t.slab_receptance(p, [a], [freq])[0, 0]
+        ref = kp * (u - w)
+        assert abs(m.pad[i] - ref) < SLOW_SPEED_TOL * abs(ref) + 1e-6, (p, m.pad[i], ref)
