@@ -278,14 +278,32 @@ void rail_harmonics(const Beam& rail, double b, double w, double L, const std::v
 
 }  // namespace
 
-MovingOptions TrackModel::resolved(const MovingOptions& opt, double W) const {
+MovingOptions TrackModel::resolved(const MovingOptions& opt, double W, double v) const {
   MovingOptions o = opt;
   if (o.db == 0.0) {
+    // The integrand resonates where b = +-q(W - b v) (mod 2 pi / L) for a Bloch wave q(w). Near such a
+    // pole, b = b0 + delta with delta (1 +- v dq/dw) = +-i Im q: its distance from the real axis is
+    // |Im q| / |1 +- v Re(dq/dw)|, smaller than |Im q| where the group velocity is low (band edges).
     constexpr double kPoleFraction = 0.45, kMinStep = 0.002, kMaxStep = 0.02;
-    double att = std::numeric_limits<double>::infinity();
-    if (W > 0.0)
-      for (const cd& q : cell_bloch_wavenumbers(p_, rail_, W)) att = std::min(att, std::abs(q.imag()));
-    o.db = std::clamp(kPoleFraction * att, kMinStep, kMaxStep);
+    double dist = std::numeric_limits<double>::infinity();
+    if (W > 0.0) {
+      const std::vector<cd> q0 = cell_bloch_wavenumbers(p_, rail_, W);
+      std::vector<cd> q1;
+      const double dW = 1e-4 * W;
+      if (v > 0.0) q1 = cell_bloch_wavenumbers(p_, rail_, W + dW);
+      for (std::size_t r = 0; r < q0.size(); ++r) {
+        double slow = 0.0;  // |Re dq/dw| [s/m], with the folding of Re q undone
+        if (v > 0.0 && r < q1.size()) {
+          double dq = q1[r].real() - q0[r].real();
+          const double zone = 2.0 * kPi / p_.cell_length;
+          dq -= zone * std::round(dq / zone);
+          slow = std::abs(dq) / dW;
+        }
+        const double shrink = 1.0 + v * slow;  // the worse of the two signs
+        dist = std::min(dist, std::abs(q0[r].imag()) / shrink);
+      }
+    }
+    o.db = std::clamp(kPoleFraction * dist, kMinStep, kMaxStep);
   }
   return o;
 }
@@ -321,7 +339,7 @@ MovingResult TrackModel::moving(double v, double f, const std::vector<double>& p
       }
   }
   const int NH = 2 * n_harmonics + 1;
-  const MovingGrid grid = moving_grid(rail_, W, v, resolved(opt, W));
+  const MovingGrid grid = moving_grid(rail_, W, v, resolved(opt, W, v));
 
   const Eigen::MatrixXcd phase = harmonic_phases(a, L, n_harmonics);
 
@@ -391,7 +409,7 @@ MovingSpectrum TrackModel::moving_spectrum(double v, double f, int n_harmonics, 
   const auto& a = p_.fastener.positions;
   const int N = static_cast<int>(a.size());
   const int NH = 2 * n_harmonics + 1;
-  const MovingGrid grid = moving_grid(rail_, W, v, resolved(opt, W));
+  const MovingGrid grid = moving_grid(rail_, W, v, resolved(opt, W, v));
   const int nb = static_cast<int>(grid.b.size());
   MovingSpectrum out;
   out.b = Eigen::Map<const Eigen::VectorXd>(grid.b.data(), nb);

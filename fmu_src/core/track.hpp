@@ -25,9 +25,9 @@ struct StationaryOptions {
 /// [b_fine 2^k, b_fine 2^(k+1)], k < octaves; the free-rail 1/D tail beyond is added analytically.
 /// The damping discontinuity at b = W/v (w = 0, hysteretic sgn) is always a cell boundary.
 struct MovingOptions {
-  /// [rad/m]; 0 = automatic: 0.45 times the smallest Bloch-wave attenuation |Im q| at W (the
-  /// integrand's poles lie that far from the real axis, so the midpoint rule's error is about
-  /// exp(-2 pi |Im q| / db) ~ 2e-6), clamped to [0.002, 0.02].
+  /// [rad/m]; 0 = automatic: 0.45 times the smallest distance of the integrand's poles from the
+  /// real axis, |Im q| / (1 + v |dq/dw|) over the Bloch waves q at W (the midpoint rule's error is
+  /// then about exp(-2 pi / 0.45) ~ 1e-6 of the pole's weight), clamped to [0.002, 0.02].
   double db = 0.0;
   double b_fine = 0.0;   ///< [rad/m]; 0 = automatic: max(20, 3 |Re q_rail(W)|)
   int octaves = 4;
@@ -110,7 +110,7 @@ class TrackModel {
  private:
   struct FloquetPoint;  // per-b workspace
   void check_speed(double v) const;
-  MovingOptions resolved(const MovingOptions& opt, double W) const;
+  MovingOptions resolved(const MovingOptions& opt, double W, double v) const;
   double compute_critical_speed() const;
 
   TrackParams p_;

@@ -33,7 +33,7 @@ def test_cutoff_convergence_over_a_fastener(freq):
     for corr in (True, False):
         e = []
         for oc in OCTAVES:
-            rail, _, _ = m.moving_load(0.0, freq, ps, 0, DB, B_FINE, int(oc), 2.0, corr)
+            rail = m.moving_load(0.0, freq, ps, 0, DB, B_FINE, int(oc), 2.0, corr)[0]
             e.append(np.abs(rail / exact - 1))
         err[corr] = np.array(e)  # (octaves, positions)
     B = B_FINE * 2.0**OCTAVES
