@@ -30,7 +30,8 @@ add_library(slabtrack_core STATIC
   fmu_src/core/support.cpp
   fmu_src/core/cell.cpp
   fmu_src/core/quadrature.cpp
-  fmu_src/core/track.cpp)
+  fmu_src/core/track.cpp
+  fmu_src/core/moving_kernel.cpp)
 target_include_directories(slabtrack_core PUBLIC fmu_src/core)
 target_link_libraries(slabtrack_core PUBLIC Eigen3::Eigen)
 target_compile_options(slabtrack_core PRIVATE -Wall -Wextra)
