@@ -116,10 +116,12 @@ class LatticeSum {
   cd z_;
   std::array<cd, 2> c_left_{}, c_right_{}, aL_{};
   cd zinv_;
-  // Waves with |Im q| L beyond kFactorLimit are evaluated with exponentials of differences: their
-  // factors exp(-i q x) would underflow in the products (|E|^2 < 1e-300).
-  static constexpr double kFactorLimit = 300.0;
   std::array<bool, 2> direct_{};
+
+ public:
+  /// Waves with |Im q| times the length beyond kFactorLimit are evaluated with exponentials of
+  /// differences: the inverses of their factors exp(-i q x) would underflow (|E|^2 < 1e-260).
+  static constexpr double kFactorLimit = 300.0;
 };
 
 /// Brute-force spectral series (1/L) sum_{|n|<=n_max} exp(i k_n xi) / D(k_n, w), for tests and

@@ -74,8 +74,9 @@ cd FreeFreeSlab::displacement(const Point& at, const Point& load, const Eigen::V
   const bool after = at.y >= load.y;
   for (int r = 0; r < 2; ++r) {
     // exp(-i q |y - y0|) as a ratio of two factors that decay towards it (magnitude <= 1), unless
-    // the factors may underflow (|Im q| Ls beyond ~600): then directly.
-    const cd g = std::abs(waves_.q[r].imag()) * Ls_ > 600.0 ? std::exp(-kI * waves_.q[r] * std::abs(at.y - load.y))
+    // their inverses (fast_inv of |E|^2) may underflow: then directly, as in LatticeSum.
+    const cd g = std::abs(waves_.q[r].imag()) * Ls_ > LatticeSum::kFactorLimit
+                     ? std::exp(-kI * waves_.q[r] * std::abs(at.y - load.y))
                  : after ? at.E[r] * load.Einv[r] : at.F[r] * load.Finv[r];
     u += waves_.A[r] * g + c(r) * at.E[r] + c(2 + r) * at.F[r];
   }

@@ -240,9 +240,13 @@ TEST(Numerics, NoUnderflowForStronglyEvanescentWaves) {
   // agree with the direct exponentials.
   SlabParams sp;
   const Beam slab(slab_section(sp));
-  const FreeFreeSlab ff(slab, sp.length, cd(1.2e9, 0.24e9), 4e6);
-  const cd u = ff.receptance(6.15, 6.15);
-  EXPECT_TRUE(std::isfinite(u.real()) && std::isfinite(u.imag()));
+  for (double w : {1e6, 4e6}) {  // |Im q| Ls ~ 450 and ~ 900: both sides of kFactorLimit's old value
+    const FreeFreeSlab ff(slab, sp.length, cd(1.2e9, 0.24e9), w);
+    for (double y : {0.3, 6.15}) {
+      const cd u = ff.receptance(y, 6.15);
+      EXPECT_TRUE(std::isfinite(u.real()) && std::isfinite(u.imag())) << w << " " << y;
+    }
+  }
   const Beam rail = default_rail();
   const Waves wv = rail.waves(4e6);
   const LatticeSum G(wv, 0.3, 6.5);
