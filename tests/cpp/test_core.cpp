@@ -240,7 +240,7 @@ TEST(Numerics, NoUnderflowForStronglyEvanescentWaves) {
   // agree with the direct exponentials.
   SlabParams sp;
   const Beam slab(slab_section(sp));
-  for (double w : {1e6, 4e6}) {  // |Im q| Ls ~ 450 and ~ 900: both sides of kFactorLimit's old value
+  for (double w : {1e6, 4e6}) {  // |Im q| Ls ~ 440 and ~ 870: the factor path and the direct path
     const FreeFreeSlab ff(slab, sp.length, cd(1.2e9, 0.24e9), w);
     for (double y : {0.3, 6.15}) {
       const cd u = ff.receptance(y, 6.15);
