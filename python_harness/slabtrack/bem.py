@@ -45,24 +45,38 @@ Rigid ground (``ground="rigid"``): the half-space Green's function
 rigid plane: they are not unknowns, their ``vn`` is ignored and their surface pressure is NaN
 (``Solution.active`` is False there).
 
+Impedance ground (``ground=ImpedanceGround(beta)`` or ``ImpedanceGround.delany_bazley(sigma)``):
+a locally reacting plane ``dp/dz = i k beta p`` at ``z = 0``, ``beta = rho c / Z_s`` the normalized
+admittance (``Re beta >= 0``) and ``k = w / c`` the *3D* wavenumber, so that in the 2D problem at
+``k_e`` the admittance is ``beta k / k_e``. The Green's function is ``G(x, y) + G(x, y') + P`` with
+``P`` the line of complex images ``-2 k beta int_0^inf exp(-k beta s) G(...(Z - i s)...) ds``,
+evaluated as its plane-wave integral on the steepest-descent path plus the surface-wave residue
+(:class:`_PlaneKernel`; docs/bem.md section 5b). The rest (elements on the ground, open sections,
+CHIEF, Burton-Miller, receivers) is as for the rigid ground; ``beta = 0`` gives the rigid numbers.
+:func:`halfspace_greens_function` returns the Green's function itself.
+
 Every bad input raises :class:`slabtrack.errors.ParameterError` naming the argument
-(``"nodes"``, ``"freq"``, ``"kx"``, ``"ke"``, ``"vn"``, ``"receivers"``, ``"ground"``, ...).
+(``"nodes"``, ``"freq"``, ``"kx"``, ``"ke"``, ``"vn"``, ``"receivers"``, ``"ground"``,
+``"admittance"``, ``"flow_resistivity"``, ...).
 """
 
 from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
+from numpy.polynomial.hermite import hermgauss
 from numpy.polynomial.legendre import leggauss
 from scipy import linalg, special
 
 from .errors import ParameterError
 
-__all__ = ["Section", "Solution", "KeTable", "tabulate", "greens_function", "C_AIR", "RHO_AIR",
+__all__ = ["Section", "Solution", "KeTable", "tabulate", "greens_function", "halfspace_greens_function",
+           "ImpedanceGround", "DELANY_BAZLEY_RANGE", "C_AIR", "RHO_AIR",
            "KE_NUDGE", "GROUND_TOL", "N_CHIEF", "CHIEF_SEED"]
 
 #: Speed of sound, m/s (default of ``c``).
@@ -94,7 +108,6 @@ SELF_LEVELS = 5
 _CHUNK_ENTRIES = 500_000
 
 _METHODS = ("chief", "burton-miller", "none")
-_GROUNDS = (None, "rigid")
 
 
 def _gauss01(n: int):
@@ -123,6 +136,19 @@ def _sinh_rule(length, b, at_lo):
     if not at_lo:
         u = length[:, None] - u
     return u, wt
+
+
+def _near_rule(X, A, T, L, dist, ii, jj):
+    """Nodes (in [0, 1]) and weights for field points ii near elements jj: the element split at the
+    foot of the perpendicular, a sinh rule graded towards it on each side."""
+    foot = np.clip(np.einsum("pk,pk->p", X[ii] - A[jj], T[jj]) / L[jj], 0.0, 1.0)
+    b = np.maximum(dist[ii, jj] / L[jj], 1e-14)                              # distance / length
+    us, ws = [], []
+    for lo, hi, at_lo in ((np.zeros_like(foot), foot, False), (foot, np.ones_like(foot), True)):
+        u, w = _sinh_rule(hi - lo, b, at_lo)
+        us.append(lo[:, None] + u)
+        ws.append(w)
+    return np.concatenate(us, axis=1), np.concatenate(ws, axis=1)
 
 
 def _graded_self_rule():
@@ -188,6 +214,429 @@ def greens_function(r, ke):
     Given for checks and for building exact fields; ``r`` any shape, > 0.
     """
     return _Kernel(_check_ke(ke)).g(np.asarray(r, float))[0]
+
+
+# ----------------------------------------------------------------------------- impedance ground
+
+
+#: Validity range of the Delany-Bazley model in ``X = rho f / sigma`` (Delany & Bazley 1970).
+DELANY_BAZLEY_RANGE = (0.01, 1.0)
+#: The correction ``P`` of the impedance plane is integrated on the steepest-descent path of its
+#: plane-wave (Sommerfeld) integral, with ``a = |k_e| r'`` (``r'`` the distance to the image):
+#: Gauss-Hermite with 16 nodes for ``a >= 8`` and 24 nodes for ``A_HERMITE <= a < 8``, below
+#: ``A_HERMITE`` a trapezoid rule in ``y = asinh(t)`` with step ``TRAP_STEP`` out to
+#: ``a sinh(y)^2 = TRAP_CUT``. Measured against adaptive references: <= 2e-8 (typically 1e-12;
+#: the largest where the reference's own absolute tolerance shows). docs/bem.md section 5b.
+A_HERMITE = 4.0
+_HERMITE_RULES = ((8.0, 16), (A_HERMITE, 24))
+TRAP_STEP = 0.18
+TRAP_CUT = 40.0
+#: ``P`` over an element: ``GAUSS_IMP_FAR`` Gauss points when the field point is at least
+#: ``IMP_FAR_RATIO`` element lengths from the image element, ``GAUSS_FAR`` down to one length, the
+#: near rule (sinh transformation, like the free-field kernel) closer.
+GAUSS_IMP_FAR = 3
+IMP_FAR_RATIO = 3.0
+#: Points per chunk of the correction's quadrature (memory bound).
+_IMP_CHUNK = 200_000
+
+_GL_IMP_FAR = _gauss01(GAUSS_IMP_FAR)
+
+
+class ImpedanceGround:
+    """A locally reacting ground plane ``z = 0`` for :meth:`Section.solve` (``ground=...``).
+
+    The plane has the normal specific acoustic impedance ``Z_s = p / v_n`` (``v_n`` the velocity
+    into the ground), given by the normalized admittance ``beta = rho c / Z_s``. With the time
+    factor ``exp(+i w t)`` the boundary condition is ``dp/dz = i k beta p`` at ``z = 0`` with
+    ``k = w / c`` the *3D* wavenumber; in the 2.5D problem the admittance therefore acts with
+    ``k beta`` (an effective 2D admittance ``beta k / k_e``), see docs/bem.md section 5b.
+
+    * ``ImpedanceGround(beta)``: a constant complex ``beta`` with ``Re beta >= 0`` (passive: the
+      ground absorbs ``|p|^2 Re(beta) / (2 rho c)`` per unit area). ``beta = 0`` is the rigid
+      ground (the same numbers as ``ground="rigid"``), ``|beta| -> infinity`` a pressure-release
+      plane. A purely reactive ``beta`` (``Re beta = 0``) is taken as the limit ``Re beta -> 0+``.
+    * :meth:`delany_bazley`: a frequency-dependent ``beta`` from the flow resistivity.
+    """
+
+    def __init__(self, admittance):
+        what = "a finite complex normalized admittance rho*c/Z_s with Re >= 0 (a passive ground)"
+        if isinstance(admittance, bool) or not isinstance(admittance, numbers.Number):
+            raise ParameterError("admittance", what, admittance)
+        beta = complex(admittance)
+        if not (math.isfinite(beta.real) and math.isfinite(beta.imag)) or beta.real < 0:
+            raise ParameterError("admittance", what, admittance,
+                                 note="Re < 0 would be an active ground" if beta.real < 0 else "")
+        self.admittance = beta
+        self.flow_resistivity = None
+        self._warned = False
+
+    @classmethod
+    def delany_bazley(cls, flow_resistivity) -> "ImpedanceGround":
+        """Semi-infinite porous ground of flow resistivity ``sigma`` (Pa s/m^2), taken as locally
+        reacting with the Delany-Bazley characteristic impedance, written for ``exp(+i w t)``::
+
+            Z_s / (rho c) = 1 + 0.0571 X**-0.754 - 0.087j X**-0.732,    X = rho f / sigma
+
+        (the textbook ``+ 0.087j`` is for ``exp(-i w t)``; the minus sign here makes the
+        ground stiffness-like, ``Im Z_s < 0``, and ``Re beta > 0``). The fit holds for
+        ``0.01 < X < 1`` (:data:`DELANY_BAZLEY_RANGE`); outside it the formula is extrapolated and
+        :meth:`admittance_at` warns once per ground object. Grass is about 2e5 Pa s/m^2.
+        """
+        what = "a finite flow resistivity > 0 in Pa s/m^2"
+        if isinstance(flow_resistivity, bool) or not isinstance(flow_resistivity, numbers.Real):
+            raise ParameterError("flow_resistivity", what, flow_resistivity)
+        sigma = float(flow_resistivity)
+        if not math.isfinite(sigma) or sigma <= 0:
+            raise ParameterError("flow_resistivity", what, flow_resistivity)
+        g = cls(0.0)
+        g.admittance = None
+        g.flow_resistivity = sigma
+        return g
+
+    def normalized_impedance_at(self, freq, rho=RHO_AIR) -> complex:
+        """``Z_s / (rho c)`` at ``freq`` (Hz); infinite (``complex(inf)``) for ``beta = 0``."""
+        beta = self.admittance_at(freq, rho)
+        return complex(math.inf) if beta == 0 else 1.0 / beta
+
+    def admittance_at(self, freq, rho=RHO_AIR) -> complex:
+        """The normalized admittance ``beta = rho c / Z_s`` at ``freq`` (Hz) for air of density
+        ``rho`` (kg/m^3; enters Delany-Bazley's ``X``)."""
+        if self.flow_resistivity is None:
+            return self.admittance
+        freq = _positive("freq", freq, "Hz")
+        rho = _positive("rho", rho, "kg/m^3")
+        X = rho * freq / self.flow_resistivity
+        lo, hi = DELANY_BAZLEY_RANGE
+        if not (lo <= X <= hi) and not self._warned:
+            self._warned = True
+            warnings.warn(f"Delany-Bazley ground (flow resistivity {self.flow_resistivity:g} Pa s/m^2) used at "
+                          f"X = rho f / sigma = {X:.3g}, outside its range {lo:g} < X < {hi:g} "
+                          f"({lo * self.flow_resistivity / rho:.4g} to {hi * self.flow_resistivity / rho:.4g} Hz): "
+                          "extrapolated", stacklevel=4)
+        zn = 1.0 + 0.0571 * X ** -0.754 - 0.087j * X ** -0.732
+        return 1.0 / zn
+
+    def __repr__(self):
+        if self.flow_resistivity is not None:
+            return f"ImpedanceGround.delany_bazley(flow_resistivity={self.flow_resistivity:g})"
+        return f"ImpedanceGround(admittance={self.admittance!r})"
+
+    def _key(self):
+        return ("db", self.flow_resistivity) if self.flow_resistivity is not None else ("beta", self.admittance)
+
+    def __eq__(self, other):
+        return isinstance(other, ImpedanceGround) and self._key() == other._key()
+
+    def __hash__(self):
+        return hash(self._key())
+
+
+def _check_ground(ground):
+    if ground is None or (isinstance(ground, str) and ground == "rigid") or isinstance(ground, ImpedanceGround):
+        return ground
+    raise ParameterError("ground", "None (free field), 'rigid' or a bem.ImpedanceGround", ground)
+
+
+def _plane_kbeta(ground, freq, c, rho):
+    """``k beta`` (rad/m) of the ground at ``freq``: None (free field), 0 (rigid) or complex."""
+    if ground is None:
+        return None
+    if isinstance(ground, ImpedanceGround):
+        beta = ground.admittance_at(freq, rho)
+        if beta.real == 0.0 and beta.imag != 0.0:            # the limit Re beta -> 0+
+            beta = complex(abs(beta.imag) * 1e-13, beta.imag)
+        return (2 * np.pi * freq / c) * beta
+    return 0.0
+
+
+class _PlaneKernel:
+    """The correction ``P(Y, Z)`` of a locally reacting plane to the rigid image Green's function.
+
+    ``G_beta(x, x0) = G(|x - x0|) + G(|x - x0'|) + P(Y, Z)``, ``Y = y - y0``, ``Z = z + z0 > 0``,
+    for ``laplace + k_e**2`` with ``dG/dz = i kb G`` on ``z = 0`` (``kb = k beta``, Re >= 0).
+    Complex image line (docs/bem.md 5b)::
+
+        P = -2 kb int_0^inf exp(-kb s) G(sqrt(Y^2 + (Z - i s)^2)) ds
+
+    evaluated as its plane-wave integral on the steepest-descent path ``cos u = 1 - i eta t^2``
+    (``eta = |k_e| / k_e``, ``u`` the angle from the image direction), with the surface-wave pole
+    of the reflection coefficient added as a residue where the path deformation sweeps it and
+    subtracted (Faddeeva function) where it lies near the path::
+
+        P = exp(-i k_e r') (-kb eta / pi) int exp(-a t^2) dt / ((k_e cos(u - theta) + kb) S(t)) + residues
+
+    ``a = |k_e| r'``, ``S = sin(u) / t``, ``theta = atan2(Y, Z)``. ``P_Y`` has the extra factor
+    ``i k_e sin(u - theta)``; ``P_Z = i kb (P + 2 G(r'))`` (integration by parts in ``s``), the
+    second derivatives follow from that and ``P_YY + P_ZZ = -k_e**2 P``.
+    """
+
+    def __init__(self, kern, kbeta):
+        self.kern = kern
+        self.ke = complex(kern.ke)
+        self.kb = complex(kbeta)
+        self.prop = kern.propagating
+        self.eta = 1.0 if self.prop else 1j
+        self.ake = abs(self.ke)
+        self.b = self.kb / self.ke
+        self.W0 = complex(np.arccos(complex(-self.b)))
+        self.sinW0 = complex(np.sin(self.W0))
+        self.cosW0 = -self.b
+
+    def _sums(self, c, s, a, T, Wt, rule, limit):
+        """Path sums (I, I_Y) for points with direction cosines c, s (m,). The rules are symmetric
+        in t: T (m or 1, q) holds the nodes t >= 0 and Wt (m, q) the weight of each of +t and -t
+        (halved at t = 0), including exp(-a t^2); the two halves are summed in closed form. A pole
+        within reach of the rule ("hermite": ``|Im(sqrt(a) t_p)| < 2`` and ``|Re| < limit``;
+        "trapezoid": ``|Im asinh(t_p)| < 1.2`` and ``|Re| < limit``) is subtracted and integrated
+        exactly (Faddeeva function)."""
+        ke, kb, eta = self.ke, self.kb, self.eta
+        cc, ss = c[:, None], s[:, None]
+        t2 = T * T
+        # (k_e C + kb) S at +t and -t is A S +- B with B = k_e s t S^2; their product is S^2 Q.
+        if self.prop:
+            k = ke.real
+            S2 = t2 + 2j
+            S = np.sqrt(S2)
+            one = 1.0 - 1j * t2
+            A = (k * cc) * one + kb
+            Q = A * A - ((k * ss) ** 2) * (t2 * S2)
+            w = Wt / (S * Q)
+            num_y = ((k * cc * ss) * t2) * S2 + (one * ss) * A
+        else:
+            kap = -ke.imag
+            u = t2 + 2.0
+            R = np.sqrt(u)                                    # S = i R, S^2 = -u
+            one = 1.0 + t2
+            A = (-1j * kap * cc) * one + kb
+            Q = A * A - ((kap * ss) ** 2) * (t2 * u)
+            w = (-1j * Wt) / (R * Q)
+            num_y = (1j * kap * cc * ss) * (t2 * u) + (one * ss) * A
+        I = 2.0 * np.sum(A * w, axis=1)
+        Iy = (-2j * ke) * np.sum(num_y * w, axis=1)
+        if abs(self.sinW0) < 1e-3:                            # a double pole, far from the path (b ~ 1)
+            return I, Iy
+        cW, sW = self.cosW0, self.sinW0
+        for sgn in (1.0, -1.0):
+            cos_up = c * cW - sgn * s * sW                    # u_p = theta + sgn W0
+            sin_up = s * cW + sgn * c * sW
+            tp2 = (1.0 - cos_up) / (1j * eta)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                Sp = eta * np.sqrt(tp2 + 2j / eta)
+                tp = sin_up / Sp
+                onep = 1.0 - 1j * eta * tp2
+                ok = np.abs(onep * c + sin_up * s + self.b) <= 1e-6 * (1.0 + abs(self.b))
+                q = np.sqrt(a) * tp if rule == "hermite" else np.arcsinh(tp)
+                lim_im = 2.0 if rule == "hermite" else 1.2
+                near = ok & (np.abs(q.imag) < lim_im) & (np.abs(q.real) < limit)
+            if not np.any(near):
+                continue
+            i = np.nonzero(near)[0]
+            tpi, Spi = tp[i], Sp[i]
+            dS = (eta * eta) * tpi / Spi
+            dC = -2j * eta * tpi * c[i] + (Spi + tpi * dS) * s[i]
+            rho = 1.0 / (ke * dC * Spi)
+            Swp = tpi * Spi * c[i] - onep[i] * s[i]
+            Ti = T[i] if T.shape[0] > 1 else T
+            corr = np.sum(Wt[i] * (2.0 * tpi[:, None]) / (Ti * Ti - (tpi * tpi)[:, None]), axis=1)
+            z = np.sqrt(a[i]) * tpi
+            up_half = z.imag >= 0
+            F = np.where(up_half, 1j * np.pi, -1j * np.pi) * special.wofz(np.where(up_half, z, -z))
+            I[i] += rho * (F - corr)
+            Iy[i] += (1j * ke) * Swp * rho * (F - corr)
+        return I, Iy
+
+    def _residues(self, theta, c, s, r):
+        """Surface-wave residues (res, res_Y) where the steepest-descent deformation sweeps the pole
+        ``u_p = theta + sgn W0 + 2 pi n`` (``Im u_p = sgn Im W0`` is the same for every point)."""
+        m = len(theta)
+        res = np.zeros(m, complex)
+        resy = np.zeros(m, complex)
+        for sgn in (1.0, -1.0):
+            vp = sgn * self.W0.imag
+            if vp == 0.0:
+                continue
+            if self.prop:
+                xs = math.copysign(math.acos(1.0 / math.cosh(min(abs(vp), 700.0))), vp)
+                xg = theta + math.copysign(np.pi / 2, vp)
+            else:
+                xs, xg = 0.0, theta
+            wind = np.zeros(m, int)
+            for n in (-1, 0, 1):
+                xp = theta + sgn * self.W0.real + 2 * np.pi * n
+                wind += np.where((xs < xp) & (xp < xg), 1, 0) - np.where((xg < xp) & (xp < xs), 1, 0)
+            if np.any(wind):
+                i = np.nonzero(wind)[0]
+                cos_up = c[i] * self.cosW0 - sgn * s[i] * self.sinW0
+                e = self.b * np.exp(-1j * self.ke * r[i] * cos_up)
+                res[i] += wind[i] * e / (sgn * self.sinW0)
+                resy[i] += wind[i] * (1j * self.ke) * e
+        return res, resy
+
+    def eval(self, Y, Z, order=1):
+        """``{"P", "PY", "PZ"}`` (and ``"PYY", "PYZ", "PZZ"`` with order 2) at (Y, Z), Z > 0."""
+        shape = np.shape(Y)
+        Y = np.asarray(Y, float).ravel()
+        Z = np.asarray(Z, float).ravel()
+        m = len(Y)
+        r = np.maximum(np.hypot(Y, Z), 1e-300)
+        c, s = Z / r, Y / r
+        a = self.ake * r
+        I = np.zeros(m, complex)
+        Iy = np.zeros(m, complex)
+        todo = np.ones(m, bool)
+        for a_lo, n in _HERMITE_RULES:
+            sel = todo & (a >= a_lo)
+            todo &= ~sel
+            if not np.any(sel):
+                continue
+            x, w = _hermite(n)
+            x, w = x[n // 2:], w[n // 2:]                         # t >= 0 (n even)
+            xmax = x[-1] + 4.0
+            for i in _chunks(np.nonzero(sel)[0], _IMP_CHUNK // n):
+                sa = 1.0 / np.sqrt(a[i])[:, None]
+                T = x[None, :] * sa
+                Wt = w[None, :] * sa
+                I[i], Iy[i] = self._sums(c[i], s[i], a[i], T, Wt, "hermite", xmax)
+        if np.any(todo):
+            idx = np.nonzero(todo)[0]
+            yt = np.arcsinh(np.sqrt(TRAP_CUT / np.maximum(a[idx], 1e-300)))
+            nb = np.ceil(yt / (4 * TRAP_STEP)).astype(int)          # y range in units of 4 steps
+            for nbv in np.unique(nb):
+                grp = idx[nb == nbv]
+                yv = TRAP_STEP * np.arange(0, 4 * nbv + 1)                 # y >= 0, the other half by symmetry
+                T = np.sinh(yv)[None, :]
+                ch = TRAP_STEP * np.cosh(yv)[None, :]
+                ch[0, 0] *= 0.5
+                ymax = yv[-1] + 1.0
+                for i in _chunks(grp, max(1, _IMP_CHUNK // len(yv))):
+                    Wt = ch * np.exp(-a[i, None] * (T * T))
+                    I[i], Iy[i] = self._sums(c[i], s[i], a[i], T, Wt, "trapezoid", ymax)
+        res, resy = self._residues(np.arctan2(Y, Z), c, s, r)
+        pref = (-self.kb * self.eta / np.pi) * np.exp(-1j * self.ke * r)
+        out = {"P": pref * I + res, "PY": pref * Iy + resy}
+        G, g1 = self.kern.g(r)
+        ikb = 1j * self.kb
+        out["PZ"] = ikb * (out["P"] + 2.0 * G)
+        if order >= 2:
+            out["PYZ"] = ikb * (out["PY"] + 2.0 * g1 * Y / r)
+            out["PZZ"] = ikb * (out["PZ"] + 2.0 * g1 * Z / r)
+            out["PYY"] = -self.kern.ke2 * out["P"] - out["PZZ"]
+        return {k: v.reshape(shape) for k, v in out.items()}
+
+
+def _chunks(idx, size):
+    size = max(1, int(size))
+    for s0 in range(0, len(idx), size):
+        yield idx[s0:s0 + size]
+
+
+_HERMITE_CACHE = {}
+
+
+def _hermite(n):
+    if n not in _HERMITE_CACHE:
+        _HERMITE_CACHE[n] = hermgauss(n)
+    return _HERMITE_CACHE[n]
+
+
+def halfspace_greens_function(points, source, freq, ke, ground, *, c=C_AIR, rho=RHO_AIR, grad=False):
+    """The half-space Green's function ``G_beta(x, x0)`` the solver uses (1), at ``points`` (m, 2)
+    for the line source at ``source`` ([y, z], m; both in z >= 0, not on the ground together).
+
+    ``ground``: ``"rigid"`` (``G(|x - x0|) + G(|x - x0'|)``) or an :class:`ImpedanceGround`
+    (plus the correction ``P``; ``k = 2 pi freq / c`` and ``rho`` enter through ``k beta``);
+    ``ke`` as :meth:`Section.solve_ke`. With ``grad`` also ``grad_x G`` (m, 2) in 1/m. For checks
+    and for building exact fields."""
+    ke = _check_ke(ke)
+    freq = _positive("freq", freq, "Hz")
+    c = _positive("c", c, "m/s")
+    rho = _positive("rho", rho, "kg/m^3")
+    ground = _check_ground(ground)
+    if ground is None:
+        raise ParameterError("ground", "'rigid' or a bem.ImpedanceGround (use greens_function for the free field)",
+                             ground)
+    X = _as_points(points, "points", "an (m, 2) array of finite [y, z] points in m")
+    x0 = _point(source, "source")
+    if np.any(X[:, 1] < 0) or x0[1] < 0:
+        raise ParameterError("points", "points and source in z >= 0", points)
+    kern = _Kernel(ke)
+    out, gout = np.zeros(len(X), complex), np.zeros((len(X), 2), complex)
+    for src in (x0, x0 * np.array([1.0, -1.0])):
+        R = X - src
+        r = np.hypot(R[:, 0], R[:, 1])
+        G, g1 = kern.g(r)
+        out += G
+        gout += (g1 / r)[:, None] * R
+    kb = _plane_kbeta(ground, freq, c, rho)
+    if kb != 0:
+        Y, Z = X[:, 0] - x0[0], X[:, 1] + x0[1]
+        if np.any(Z <= 0):
+            raise ParameterError("points", "points that are not on the ground together with the source", points)
+        d = _PlaneKernel(kern, kb).eval(Y, Z, order=1)
+        out += d["P"]
+        gout += np.stack([d["PY"], d["PZ"]], axis=1)
+    return (out, gout) if grad else out
+
+
+def _impedance_integrals(pk, X, A, B, *, NX=None, grad=False, hyper=False):
+    """Element integrals of the plane correction ``P`` over the *image* segments A[j] -> B[j]
+    (mirrored and reversed elements, so that their normal is the mirrored normal ``n'``) at the
+    points X. ``P`` depends on ``x - y'`` = (Y, Z); ``dP/dn_y = -n'.grad P``. Same keys as
+    :func:`_integrals` (``H`` by direct quadrature of ``-n_x . Hess(P) . n'``: P is smooth)."""
+    m, n = len(X), len(A)
+    E = B - A
+    L = np.hypot(E[:, 0], E[:, 1])
+    T = E / L[:, None]
+    N = np.stack([T[:, 1], -T[:, 0]], axis=1)
+    keys = ["S", "D"] + (["Kp"] if NX is not None else []) + (["H"] if hyper else [])
+    out = {k: np.zeros((m, n), complex) for k in keys}
+    if grad:
+        out["gS"] = np.zeros((m, n, 2), complex)
+        out["gD"] = np.zeros((m, n, 2), complex)
+    if m == 0 or n == 0:
+        return out
+    order = 2 if (grad or hyper) else 1
+    dist = _segment_distance(X, A, B)
+    ratio = dist / L[None, :]
+
+    def accumulate(ii, jj, Y, W):
+        """Y (p, q, 2) quadrature points, W (p, q) weights for the pairs (ii, jj)."""
+        R = X[ii][:, None, :] - Y
+        d = pk.eval(R[..., 0], R[..., 1], order)
+        nn = N[jj][:, None, :]
+        dn = -(d["PY"] * nn[..., 0] + d["PZ"] * nn[..., 1])        # dP/dn_y
+        res = {"S": np.sum(W * d["P"], axis=1), "D": np.sum(W * dn, axis=1)}
+        if NX is not None:
+            nx = NX[ii][:, None, :]
+            res["Kp"] = np.sum(W * (d["PY"] * nx[..., 0] + d["PZ"] * nx[..., 1]), axis=1)
+        if order == 2:
+            hy = -(d["PYY"] * nn[..., 0] + d["PYZ"] * nn[..., 1])   # d/dY of dP/dn_y
+            hz = -(d["PYZ"] * nn[..., 0] + d["PZZ"] * nn[..., 1])   # d/dZ of dP/dn_y
+            if hyper:
+                res["H"] = np.sum(W * (hy * nx[..., 0] + hz * nx[..., 1]), axis=1)
+            if grad:
+                res["gS"] = np.stack([np.sum(W * d["PY"], axis=1), np.sum(W * d["PZ"], axis=1)], axis=-1)
+                res["gD"] = np.stack([np.sum(W * hy, axis=1), np.sum(W * hz, axis=1)], axis=-1)
+        for k, v in res.items():
+            out[k][ii, jj] = v
+
+    for lo, hi, rule in ((IMP_FAR_RATIO, np.inf, _GL_IMP_FAR), (1.0, IMP_FAR_RATIO, _GL_FAR)):
+        ii, jj = np.nonzero((ratio >= lo) & (ratio < hi))
+        u, w = rule
+        step = max(1, _IMP_CHUNK // len(u))
+        for s0 in range(0, len(ii), step):
+            a_, b_ = ii[s0:s0 + step], jj[s0:s0 + step]
+            Y = A[b_][:, None, :] + u[None, :, None] * E[b_][:, None, :]
+            accumulate(a_, b_, Y, w[None, :] * L[b_][:, None])
+    ii, jj = np.nonzero(ratio < 1.0)
+    if len(ii):
+        us, ws = _near_rule(X, A, T, L, dist, ii, jj)
+        step = max(1, _IMP_CHUNK // us.shape[1])
+        for s0 in range(0, len(ii), step):
+            sl = slice(s0, s0 + step)
+            Y = A[jj[sl], None, :] + us[sl, :, None] * E[jj[sl], None, :]
+            accumulate(ii[sl], jj[sl], Y, ws[sl] * L[jj[sl], None])
+    return out
 
 
 # ----------------------------------------------------------------------------- geometry helpers
@@ -410,15 +859,7 @@ def _integrals(kern, X, A, B, *, NX=None, self_diag=False, grad=False, hyper=Fal
         near[np.arange(m), np.arange(m)] = False
     ii, jj = np.nonzero(near)
     if len(ii):
-        foot = np.einsum("pk,pk->p", X[ii] - A[jj], T[jj]) / L[jj]            # in [0, 1] after clipping
-        foot = np.clip(foot, 0.0, 1.0)
-        b = np.maximum(dist[ii, jj] / L[jj], 1e-14)                          # distance / length
-        us, ws = [], []
-        for lo, hi, at_lo in ((np.zeros_like(foot), foot, False), (foot, np.ones_like(foot), True)):
-            u, w = _sinh_rule(hi - lo, b, at_lo)
-            us.append(lo[:, None] + u)
-            ws.append(w)
-        us, ws = np.concatenate(us, axis=1), np.concatenate(ws, axis=1)
+        us, ws = _near_rule(X, A, T, L, dist, ii, jj)
         Yn = A[jj, None, :] + us[:, :, None] * E[jj, None, :]
         Wn = ws * L[jj, None]
         step = max(1, _CHUNK_ENTRIES // us.shape[1])
@@ -472,7 +913,7 @@ class Section:
         True: element ``j`` goes from node ``j`` to node ``j + 1`` and the last from node
         ``n - 1`` to node 0 (n elements). False: n - 1 elements, the polygon is closed by the
         ground ``z = 0`` between the last and the first node; both must lie on ``z = 0`` and
-        only ``ground="rigid"`` is accepted by :meth:`solve`.
+        only a ground plane (``"rigid"`` or an :class:`ImpedanceGround`) is accepted by :meth:`solve`.
 
     Attributes
     ----------
@@ -625,21 +1066,20 @@ class Section:
         return _points_in_polygon(P, self.nodes)
 
     def _ground_setup(self, ground):
-        if ground not in _GROUNDS:
-            raise ParameterError("ground", "None (free field) or 'rigid'", ground)
-        key = ("ground", ground)
+        ground = _check_ground(ground)
+        key = ("ground", None if ground is None else "plane")   # the same mask for every ground plane
         if key in self._cache:
             return self._cache[key]
         tol = GROUND_TOL * self.size
         if ground is None:
             if not self.closed:
-                raise ParameterError("ground", "'rigid' for an open section (it is closed by the ground)",
-                                     ground)
+                raise ParameterError("ground", "'rigid' or an ImpedanceGround for an open section (it is "
+                                     "closed by the ground)", ground)
             active = np.ones(self.n_elements, bool)
         else:
             zmin = float(np.min(self.nodes[:, 1]))
             if zmin < -tol:
-                raise ParameterError("ground", "a section in z >= 0 for ground='rigid'", ground,
+                raise ParameterError("ground", "a section in z >= 0 above the ground plane", ground,
                                      note=f"lowest node at z = {zmin:g} m")
             if not self.closed and (abs(self.nodes[0, 1]) > tol or abs(self.nodes[-1, 1]) > tol):
                 raise ParameterError("nodes", "an open section whose first and last nodes lie on z = 0",
@@ -710,7 +1150,8 @@ class Section:
             Ignored on ground elements.
         receivers : (m, 2) or None
             Field points [y, z] in m, outside the section (and in z >= 0 with the ground).
-        ground : None or "rigid"
+        ground : None (free field), "rigid" or an :class:`ImpedanceGround` (locally reacting plane;
+            its admittance acts with ``k beta``, ``k = 2 pi freq / c``; Delany-Bazley's with ``rho``)
         method : "chief" (default), "burton-miller" or "none"; ``chief=False`` is "none".
         n_chief, chief_points : number of CHIEF points, or the points (k, 2) themselves (inside).
         c, rho : speed of sound (m/s) and density (kg/m^3).
@@ -780,15 +1221,18 @@ class Section:
             i = int(np.argmax(on))
             raise ParameterError("receivers", what, receivers,
                                  note=f"receiver {i} {P[i].tolist()} is on the boundary")
-        if ground == "rigid" and np.any(P[:, 1] < -GROUND_TOL * self.size):
+        if ground is not None and np.any(P[:, 1] < -GROUND_TOL * self.size):
             i = int(np.argmax(P[:, 1] < -GROUND_TOL * self.size))
-            raise ParameterError("receivers", what + " (z >= 0 above a rigid ground)", receivers,
+            kind = "a rigid" if isinstance(ground, str) else "an impedance"
+            raise ParameterError("receivers", what + f" (z >= 0 above {kind} ground)", receivers,
                                  note=f"receiver {i} {P[i].tolist()} is below the ground")
         return P
 
-    def _operators(self, ke, ground, method, cpts):
+    def _operators(self, ke, ground, method, cpts, kb=None):
         """Kernel, active mask, system matrices (A, B) with ``A p = B q`` (least squares if A is
-        tall: CHIEF rows appended) and the segment sets (real elements, images) for ``ke``."""
+        tall: CHIEF rows appended), the segment sets (real elements, images) and the plane
+        correction (None, or the :class:`_PlaneKernel` of an impedance ground) for ``ke``.
+        ``kb``: ``k beta`` of a ground plane (0 for the rigid one)."""
         active = self._ground_setup(ground)
         kern = _Kernel(ke)
         X, NX = self.midpoints[active], self.normals[active]
@@ -796,13 +1240,17 @@ class Section:
         bm = method == "burton-miller" and kern.propagating
         use_chief = method == "chief" and kern.propagating
         segsets = [(a, b, True)]
-        if ground == "rigid":
+        if ground is not None:
             mirror = np.array([1.0, -1.0])
             segsets.append((b * mirror, a * mirror, False))        # image: reversed, so n' = M n
+        pk = _PlaneKernel(kern, kb) if (ground is not None and kb is not None and kb != 0) else None
         tot = None
         for A_, B_, self_diag in segsets:
             r = _integrals(kern, X, A_, B_, NX=NX if bm else None, self_diag=self_diag, hyper=bm)
             tot = r if tot is None else {k: tot[k] + r[k] for k in tot}
+        if pk is not None:
+            r = _impedance_integrals(pk, X, *segsets[1][:2], NX=NX if bm else None, hyper=bm)
+            tot = {k: tot[k] + r[k] for k in tot}
         n = len(X)
         eye = np.eye(n)
         if bm:
@@ -817,14 +1265,17 @@ class Section:
             for A_, B_, _ in segsets:
                 r = _integrals(kern, cpts, A_, B_)
                 rc = r if rc is None else {k: rc[k] + r[k] for k in rc}
+            if pk is not None:
+                r = _impedance_integrals(pk, cpts, *segsets[1][:2])
+                rc = {k: rc[k] + r[k] for k in rc}
             Amat = np.vstack([Amat, rc["D"]])
             Bmat = np.vstack([Bmat, rc["S"]])
-        return kern, active, Amat, Bmat, segsets
+        return kern, active, Amat, Bmat, segsets, pk
 
-    def _solve_core(self, ke, q, ground, method, cpts):
+    def _solve_core(self, ke, q, ground, method, cpts, kb=None):
         """Surface pressure (n_act, n_rhs) for the normal derivatives q (n_act, n_rhs)."""
-        kern, active, Amat, Bmat, segsets = self._operators(ke, ground, method, cpts)
-        if kern.propagating:
+        kern, active, Amat, Bmat, segsets, pk = self._operators(ke, ground, method, cpts, kb)
+        if kern.propagating or np.iscomplexobj(Amat):    # (an impedance ground makes evanescent operators complex)
             rhs = Bmat @ q
             if Amat.shape[0] == Amat.shape[1]:
                 p = linalg.solve(Amat, rhs)
@@ -837,14 +1288,19 @@ class Section:
             p = x[:, :nr] + 1j * x[:, nr:]
             rhs = rhs[:, :nr] + 1j * rhs[:, nr:]
         res = np.linalg.norm(Amat @ p - rhs) / max(np.linalg.norm(rhs), 1e-300)
-        return kern, active, p, segsets, float(res)
+        return kern, active, p, (segsets, pk), float(res)
 
     def _field(self, kern, P, segsets, p, q, grad=False):
-        """Pressure (and its gradient) at the points P by the representation formula."""
+        """Pressure (and its gradient) at the points P by the representation formula.
+        ``segsets``: ``(segment sets, plane correction or None)`` from :meth:`_solve_core`."""
+        segsets, pk = segsets
         tot = None
         for A_, B_, _ in segsets:
             r = _integrals(kern, P, A_, B_, grad=grad)
             tot = r if tot is None else {k: tot[k] + r[k] for k in tot}
+        if pk is not None:
+            r = _impedance_integrals(pk, P, *segsets[1][:2], grad=grad)
+            tot = {k: tot[k] + r[k] for k in tot}
         if grad:
             return (np.einsum("mnk,n...->mk...", tot["gD"], p) - np.einsum("mnk,n...->mk...", tot["gS"], q))
         return tot["D"] @ p - tot["S"] @ q
@@ -863,12 +1319,14 @@ class Section:
         ke, nudged = self._prepare_ke(ke)
         omega = 2 * np.pi * freq
         q = (-1j * omega * rho) * v[active][:, None]
-        kern, active, p, segsets, res = self._solve_core(ke, q, ground, method, cpts)
+        kb = _plane_kbeta(ground, freq, c, rho)
+        kern, active, p, segsets, res = self._solve_core(ke, q, ground, method, cpts, kb)
         ps = np.full(self.n_elements, np.nan + 0j)
         ps[active] = p[:, 0]
         pr = None if P is None else self._field(kern, P, segsets, p, q)[:, 0]
         return Solution(section=self, freq=freq, omega=omega, k=omega / c, k_e=ke, kx=kx, c=c, rho=rho,
-                        ground=ground, method=method if kern.propagating else "none",
+                        ground=ground, admittance=None if kb is None else complex(kb / (omega / c)),
+                        method=method if kern.propagating else "none",
                         chief_points=cpts if (method == "chief" and kern.propagating) else None,
                         ke_nudged=nudged, active=active, vn=v, surface_pressure=ps,
                         receivers=P, receiver_pressure=pr, residual=res,
@@ -897,6 +1355,10 @@ class Solution:
     k, k_e, kx, freq, omega : rad/m, rad/m (complex), rad/m (``|kx|``; NaN from ``solve_ke`` when
         ``k_e > k``), Hz, rad/s.
     active : (n_el,) bool -- elements that are part of the radiating boundary.
+    ground, admittance : the ground given (None, "rigid" or an :class:`ImpedanceGround`) and the
+        normalized admittance ``beta`` used at this frequency (0 for "rigid", None in free field).
+        With an impedance ground ``power`` includes the power absorbed by the ground, so it is
+        positive even for evanescent ``k_e`` when ``Re beta > 0``.
     method : "chief", "burton-miller" or "none" (what was used: evanescent k_e always "none").
     ke_nudged : bool -- k_e was 0 and replaced by ``KE_NUDGE / D``.
     residual : relative residual ``|A p - b| / |b|`` of the (least-squares) system.
@@ -910,7 +1372,8 @@ class Solution:
     kx: float
     c: float
     rho: float
-    ground: Optional[str]
+    ground: object
+    admittance: Optional[complex]
     method: str
     chief_points: Optional[np.ndarray]
     ke_nudged: bool
@@ -927,8 +1390,9 @@ class Solution:
     _vel: object = field(repr=False, default=None)
 
     def __repr__(self):
+        beta = "" if not isinstance(self.ground, ImpedanceGround) else f", beta={self.admittance:.6g}"
         return (f"Solution(freq={self.freq:g} Hz, k_e={self.k_e:.6g} rad/m, kx={self.kx:.6g} rad/m, "
-                f"method={self.method!r}, ground={self.ground!r}, power={self.power:.6g} W/m, "
+                f"method={self.method!r}, ground={self.ground!r}{beta}, power={self.power:.6g} W/m, "
                 f"{int(np.sum(self.active))} active elements, "
                 f"{0 if self.receivers is None else len(self.receivers)} receivers)")
 
@@ -964,7 +1428,8 @@ class KeTable:
 
     Scaling: at fixed ``k_e`` and vn every pressure is proportional to ``w rho`` and the power and
     impedance too, so the values at another frequency ``f`` (same ``k_e``) are those here times
-    ``f / freq`` (:meth:`scale`).
+    ``f / freq`` (:meth:`scale`). Not with an impedance ground: its admittance acts with
+    ``k beta`` (``k = w / c``), so a table holds for its own frequency only (``scale`` refuses).
     """
 
     freq: float
@@ -973,10 +1438,16 @@ class KeTable:
     receiver_pressure: Optional[np.ndarray]
     impedance: np.ndarray
     power: np.ndarray
+    ground: object = None
+    admittance: Optional[complex] = None
 
     def scale(self, freq) -> float:
         """Factor that turns the tabulated values into those at ``freq`` (same k_e): ``freq / self.freq``."""
-        return _positive("freq", freq, "Hz") / self.freq
+        f = _positive("freq", freq, "Hz")
+        if isinstance(self.ground, ImpedanceGround) and f != self.freq:
+            raise ParameterError("freq", f"the table's own frequency {self.freq:g} Hz with an impedance ground "
+                                 "(it acts with k*beta, k = 2 pi f / c: tabulate again at this frequency)", freq)
+        return f / self.freq
 
 
 def tabulate(section: Section, freq, ke_values, vn, receivers=None, ground=None, *, method="chief",
@@ -984,7 +1455,8 @@ def tabulate(section: Section, freq, ke_values, vn, receivers=None, ground=None,
     """Solve for every ``k_e`` in ``ke_values`` (each real >= 0 or negative imaginary, rad/m) at
     ``freq`` (Hz), for ``vn`` (n_el,) or several shapes (n_el, n_shapes) at once (one factorization
     per k_e). Interpolate the table in k_e (separately on the propagating and the evanescent branch:
-    the pressure has a ``ln k_e`` singularity at 0) and rescale with :meth:`KeTable.scale`.
+    the pressure has a ``ln k_e`` singularity at 0) and rescale with :meth:`KeTable.scale` (rigid
+    or no ground only: with an :class:`ImpedanceGround` tabulate per frequency).
     """
     freq = _positive("freq", freq, "Hz")
     c = _positive("c", c, "m/s")
@@ -995,6 +1467,7 @@ def tabulate(section: Section, freq, ke_values, vn, receivers=None, ground=None,
         raise ParameterError("ke_values", "a list of k_e values (real >= 0 or negative imaginary)", ke_values) from e
     active = section._ground_setup(ground)
     method, cpts = section._options(method, chief, n_chief, chief_points)
+    kb = _plane_kbeta(ground, freq, c, rho)
     V = section._vn(vn, active, n_rhs_ok=True)
     if V.ndim == 1:
         V = V[:, None]
@@ -1008,11 +1481,12 @@ def tabulate(section: Section, freq, ke_values, vn, receivers=None, ground=None,
     Z = np.zeros((n_ke, ns, ns), complex)
     for i, ke in enumerate(kes):
         ke, _ = section._prepare_ke(ke)
-        kern, _, p, segsets, _ = section._solve_core(ke, q, ground, method, cpts)
+        kern, _, p, segsets, _ = section._solve_core(ke, q, ground, method, cpts, kb)
         ps[i][active] = p
         Z[i] = np.conj(V[active]).T @ (p * L[:, None])
         if P is not None:
             pr[i] = section._field(kern, P, segsets, p, q)
     power = 0.5 * np.real(np.einsum("iaa->ia", Z))
     return KeTable(freq=freq, ke=np.array(kes), surface_pressure=ps, receiver_pressure=pr,
-                   impedance=Z, power=power)
+                   impedance=Z, power=power, ground=ground,
+                   admittance=None if kb is None else complex(kb / (omega / c)))

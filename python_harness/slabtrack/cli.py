@@ -217,6 +217,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="moving-load solutions per one-third octave (default 3)")
     p.add_argument("--fmin", type=_number(0.0, True), default=50.0, help="lowest band, Hz (default 50)")
     p.add_argument("--fmax", type=_number(0.0, True), default=5000.0, help="highest band, Hz (default 5000)")
+    p.add_argument("--ground-flow-resistivity", metavar="SIGMA", type=_number(0.0, True), default=None,
+                   help="flow resistivity, Pa s/m^2, of a locally reacting Delany-Bazley ground beside the slab "
+                        "(e.g. 2e5 for grass; default: a rigid ground)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
@@ -365,7 +368,8 @@ def run_noise(args) -> list:
     out = Path(args.out) if args.out else (src if src.is_dir() else src.parent) / "noise"
     track = None if args.track is None else Track(load_track_file(args.track))
     res = noise_from_results(src, out, track=track, speed=args.speed, points_per_band=args.points_per_band,
-                             band_range=(args.fmin, args.fmax), progress=not args.no_progress)
+                             band_range=(args.fmin, args.fmax), progress=not args.no_progress,
+                             ground_flow_resistivity=args.ground_flow_resistivity)
     la = res["LwA_dB"]
     print(f"sound power: rail {la['rail']:.1f}, slab {la['slab']:.1f}, total {la['total']:.1f} dB(A) re 1 pW")
     for pos, pb in res["passby"].items():

@@ -14,7 +14,9 @@
    ``k_e = sqrt(k^2 - kx^2)`` (the 2.5D problem is the 2D one at ``k_e`` with the boundary data
    scaled by ``k/k_e``), and 0 for ``|kx| >= k``. ``P_2D(k_e)`` -- W/m per (m/s)^2 of vertical
    velocity amplitude -- is tabulated once per section over ``k_e`` with the BEM
-   (:mod:`slabtrack.bem`), so the wavenumber integral costs an interpolation. The time-averaged
+   (:mod:`slabtrack.bem`), so the wavenumber integral costs an interpolation (with an impedance
+   ground beside the slab, ``ground_flow_resistivity``, times a BEM ratio table over frequency and
+   ``k_e / k``: the admittance acts with ``k``, docs/noise.md section 2b). The time-averaged
    power of the unit load is then (Parseval in x, different frequencies incoherent)
    ``W1(f) = (1/2 pi) sum_j w_j sum_n omega_j^2 |R_jn|^2 P(omega_j, kappa_jn)`` [W per N^2 of
    complex force amplitude], counted in the band of the radiated frequency ``|omega_j| / 2 pi``.
@@ -54,6 +56,10 @@ RAILS = 2
 #: Frequencies of the unit-load solutions per one-third octave (the band's geometric points).
 POINTS_PER_BAND = 3
 BAND_RANGE_HZ = (50.0, 5000.0)
+#: With an impedance ground beside the slab (``ground_flow_resistivity``): the nodes in
+#: ``nu = k_e / k`` of the ratio table ``P_impedance / P_rigid`` (docs/noise.md section 2b); outside
+#: them (k_e < 0.02 k) the ratio is held.
+GROUND_RATIO_NU = (0.02, 0.05, 0.12, 0.25, 0.45, 0.7, 1.0)
 
 
 def force_psd(time, force, segment: float = WELCH_SEGMENT_S):
@@ -80,7 +86,14 @@ class RadiationTable:
     """``P_2D(k_e)`` of a cross-section in rigid vertical motion [W/m per (m/s)^2 velocity
     amplitude], tabulated on ``ke`` [rad/m] (with P_2D(0) = 0), interpolated linearly in between.
     ``directivity``: far-field ``|p|^2`` pattern at kx = 0 on the angles ``angles`` (rad, from the
-    horizontal, 0..pi) at ``directivity_freqs`` (Hz)."""
+    horizontal, 0..pi) at ``directivity_freqs`` (Hz).
+
+    ``ground``: the ground plane beside the section (``"rigid"``, or the ``repr`` of a
+    :class:`slabtrack.bem.ImpedanceGround`). With an impedance ground, ``P_2D`` is still the rigid
+    ground's and ``ratio`` (``ratio_freqs`` Hz x ``ratio_nu`` = ``k_e / k``) holds ``P_impedance /
+    P_rigid`` of the 2.5D problem, interpolated linearly in ``(ln f, ln nu)`` and held outside the
+    grid: the admittance acts with ``k beta`` (``k = w / c``), so the 2.5D power is no longer a
+    function of ``k_e`` alone (docs/noise.md section 2b)."""
 
     name: str
     ke: np.ndarray
@@ -90,6 +103,27 @@ class RadiationTable:
     directivity_freqs: np.ndarray = field(default_factory=lambda: np.zeros(0))
     angles: np.ndarray = field(default_factory=lambda: np.zeros(0))
     directivity: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    ground: str = "rigid"
+    ratio_freqs: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    ratio_nu: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    ratio: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+
+    def ground_ratio(self, freq, nu) -> np.ndarray:
+        """``P_impedance / P_rigid`` at the frequencies ``freq`` (Hz) and ``nu = k_e / k`` (arrays
+        broadcast); 1 for a rigid ground."""
+        freq, nu = np.broadcast_arrays(np.asarray(freq, dtype=float), np.asarray(nu, dtype=float))
+        if self.ratio.size == 0:
+            return np.ones(freq.shape)
+        lf, ln = np.log(self.ratio_freqs), np.log(self.ratio_nu)
+        x = np.clip(np.log(np.maximum(freq, 1e-300)), lf[0], lf[-1])
+        y = np.clip(np.log(np.maximum(nu, 1e-300)), ln[0], ln[-1])
+        i = np.clip(np.searchsorted(lf, x) - 1, 0, max(len(lf) - 2, 0))
+        j = np.clip(np.searchsorted(ln, y) - 1, 0, max(len(ln) - 2, 0))
+        fx = (x - lf[i]) / (lf[i + 1] - lf[i]) if len(lf) > 1 else np.zeros_like(x)
+        fy = (y - ln[j]) / (ln[j + 1] - ln[j]) if len(ln) > 1 else np.zeros_like(y)
+        R = self.ratio
+        i1, j1 = np.minimum(i + 1, len(lf) - 1), np.minimum(j + 1, len(ln) - 1)
+        return ((1 - fx) * ((1 - fy) * R[i, j] + fy * R[i, j1]) + fx * ((1 - fy) * R[i1, j] + fy * R[i1, j1]))
 
     def power_25d(self, omega, kx) -> np.ndarray:
         """``P(omega, kx) = (k/k_e) P_2D(k_e)`` for ``|kx| < k``, else 0 (arrays broadcast)."""
@@ -106,22 +140,49 @@ class RadiationTable:
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(rad, np.broadcast_to(k, out.shape) / np.where(rad, ke, 1.0), 0.0)
         out[rad] = (ratio * p2d)[rad]
+        if self.ratio.size:                                  # impedance ground: P_imp / P_rigid
+            kb = np.broadcast_to(k, out.shape)[rad]
+            out[rad] *= self.ground_ratio(kb * self.c / (2 * np.pi), ke[rad] / kb)
         return out
 
     @classmethod
     def build(cls, name: str, section_for, ke_max: float, n: int = 120, c: float = 343.0, rho: float = 1.21,
-              ground: str | None = "rigid", directivity_freqs=(250.0, 1000.0, 4000.0), progress=None,
-              multiplier: float = 1.0):
+              ground="rigid", directivity_freqs=(250.0, 1000.0, 4000.0), progress=None,
+              multiplier: float = 1.0, ratio_freqs=(), ratio_nu=GROUND_RATIO_NU):
         """Tabulate with the BEM. ``section_for(freq)`` returns ``(Section, vn)`` meshed for that
         frequency (vn: per element normal velocity for a unit vertical velocity). The k_e grid is
         geometric from ke_max/300 to ke_max, plus 0. ``multiplier``: identical incoherent copies
-        (2 for the two rails)."""
+        (2 for the two rails).
+
+        ``ground``: None, "rigid" or a :class:`slabtrack.bem.ImpedanceGround`. With an impedance
+        ground the ``k_e`` table is the rigid ground's, the ratio ``P_impedance / P_rigid`` is
+        solved at ``ratio_freqs`` (Hz) x ``ratio_nu`` (``k_e / k``) with :func:`slabtrack.bem.tabulate`
+        (one frequency, one mesh per row) and the directivity with the impedance ground."""
+        from .bem import ImpedanceGround, tabulate
+
+        impedance = isinstance(ground, ImpedanceGround)
+        table_ground = "rigid" if impedance else ground
         ke = np.concatenate([[0.0], np.geomspace(ke_max / 300.0, ke_max, n)])
         P = np.zeros_like(ke)
         for i, kei in enumerate(ke[1:], start=1):
             freq = kei * c / (2 * np.pi)
             sec, vn = section_for(freq)
-            P[i] = multiplier * sec.solve(freq, 0.0, vn, ground=ground, c=c, rho=rho).power
+            P[i] = multiplier * sec.solve(freq, 0.0, vn, ground=table_ground, c=c, rho=rho).power
+            if progress is not None:
+                progress.update(1)
+        rf = np.asarray(ratio_freqs if impedance else (), dtype=float)
+        nu = np.asarray(ratio_nu, dtype=float) if impedance else np.zeros(0)
+        ratio = np.ones((rf.size, nu.size))
+        if impedance and (rf.size == 0 or np.any(np.diff(rf) <= 0) or np.any(np.diff(nu) <= 0)
+                          or not (0 < nu[0] and nu[-1] <= 1)):
+            raise ParameterError("ratio_freqs", "increasing frequencies (Hz) and increasing k_e/k in (0, 1] "
+                                 "for an impedance ground", (ratio_freqs, ratio_nu))
+        for i, f in enumerate(rf):
+            sec, vn = section_for(f)
+            kes = (2 * np.pi * f / c) * nu
+            p_imp = tabulate(sec, f, kes, vn, ground=ground, c=c, rho=rho).power[:, 0]
+            p_rig = tabulate(sec, f, kes, vn, ground="rigid", c=c, rho=rho).power[:, 0]
+            ratio[i] = p_imp / p_rig
             if progress is not None:
                 progress.update(1)
         angles = np.linspace(0.0, np.pi, 181)  # 1 degree: the slab's lobes at 4 kHz are a few degrees wide
@@ -133,6 +194,9 @@ class RadiationTable:
             rec = np.column_stack([R * np.cos(angles), R * np.sin(angles) + 1e-3])
             p = sec.solve(f, 0.0, vn, receivers=rec, ground=ground, c=c, rho=rho).receiver_pressure
             D[j] = np.abs(p) ** 2 / np.mean(np.abs(p) ** 2)
+        if impedance:
+            return cls(name, ke, P, c, rho, dfreq, angles, D, ground=repr(ground), ratio_freqs=rf, ratio_nu=nu,
+                       ratio=ratio)
         return cls(name, ke, P, c, rho, dfreq, angles, D)
 
 
@@ -219,12 +283,24 @@ def default_sections(track_spec, c: float = 343.0):
     return (lambda f: make(rail_nodes, f, 500.0)), (lambda f: make(slab_nodes, f, 100.0))
 
 
+def ground_ratio_freqs(bands) -> np.ndarray:
+    """Frequencies (Hz) of the impedance-ground ratio table: every third one-third-octave centre
+    (octaves) from the lowest band, and the highest band's centre."""
+    centres = np.asarray(bands.centre, dtype=float)
+    return np.unique(np.concatenate([centres[::3], centres[-1:]]))
+
+
 def noise_from_results(results: str | os.PathLike, out: str | os.PathLike | None = None, *, track=None,
                        speed: float | None = None, points_per_band: int = POINTS_PER_BAND,
-                       band_range=BAND_RANGE_HZ, progress: bool = False, tables: Mapping | None = None) -> dict:
+                       band_range=BAND_RANGE_HZ, progress: bool = False, tables: Mapping | None = None,
+                       ground_flow_resistivity: float | None = None) -> dict:
     """The noise chain on a result directory / file (module docstring). Returns a dict of arrays
     and levels; writes ``noise.json``, ``noise_bands.csv``, plots and ``noise_report.html`` into
-    ``out`` when given. ``tables`` may hold prebuilt ``{"rail": RadiationTable, "slab": ...}``."""
+    ``out`` when given. ``tables`` may hold prebuilt ``{"rail": RadiationTable, "slab": ...}``.
+
+    ``ground_flow_resistivity`` (Pa s/m^2): the ground beside the slab is a locally reacting
+    Delany-Bazley ground of this flow resistivity instead of a rigid plane (the slab's BEM; the
+    rail stands on the slab top, which stays rigid). Default None: rigid, as before."""
     from .acoustics import a_weighted_total, a_weighting
     from .bands import third_octave_bands
     from .results import read_results
@@ -245,6 +321,15 @@ def noise_from_results(results: str | os.PathLike, out: str | os.PathLike | None
         raise ParameterError("speed", "the run's speed > 0 m/s (in its metadata, or given)", v)
     bands = third_octave_bands(*band_range)
     n_b = len(bands)
+    ground = None
+    if ground_flow_resistivity is not None:
+        from .bem import ImpedanceGround
+        try:
+            ground = ImpedanceGround.delany_bazley(ground_flow_resistivity)
+        except ParameterError:
+            raise ParameterError("ground_flow_resistivity", "a finite flow resistivity > 0 in Pa s/m^2",
+                                 ground_flow_resistivity) from None
+    ratio_freqs = ground_ratio_freqs(bands) if ground is not None else np.zeros(0)
     # Load frequencies: points_per_band geometric points per band, each standing for df.
     f_pts, lo_edge, hi_edge = [], [], []
     for lo, hi in zip(bands.lower, bands.upper):
@@ -257,12 +342,14 @@ def noise_from_results(results: str | os.PathLike, out: str | os.PathLike | None
     bar = None
     if progress:
         from tqdm import tqdm
-        bar = tqdm(total=f_pts.size + (0 if tables else 2 * 121), desc="noise", unit="solve", leave=False)
+        bar = tqdm(total=f_pts.size + (0 if tables else 2 * 121 + ratio_freqs.size), desc="noise", unit="solve",
+                   leave=False)
     if tables is None:
         rail_for, slab_for = default_sections(spec)
         ke_max = 2 * np.pi * bands.upper[-1] / 343.0  # the top band's edge: nothing above is counted
+        slab_ground = {} if ground is None else {"ground": ground, "ratio_freqs": ratio_freqs}
         tables = {"rail": RadiationTable.build("rail", rail_for, ke_max, progress=bar, multiplier=RAILS),
-                  "slab": RadiationTable.build("slab", slab_for, ke_max, progress=bar)}
+                  "slab": RadiationTable.build("slab", slab_for, ke_max, progress=bar, **slab_ground)}
     # Unit-load band powers W1[source][f, band].
     W1 = {"rail": np.zeros((f_pts.size, n_b)), "slab": np.zeros((f_pts.size, n_b))}
     for i, f in enumerate(f_pts):
@@ -309,7 +396,9 @@ def noise_from_results(results: str | os.PathLike, out: str | os.PathLike | None
         L = {k: 10 * np.log10(np.maximum(p, 1e-300) / W_REF) for k, p in {**power, "total": total}.items()}
     A = a_weighting(bands.centre)
     LA = {k: float(a_weighted_total(L[k], bands.centre)) for k in L}
-    result = {"bands": bands, "power_W": {**power, "total": total}, "Lw_dB": L, "LwA_dB": LA,
+    ground_doc = {"rail": getattr(tables["rail"], "ground", "rigid"), "slab": getattr(tables["slab"], "ground", "rigid"),
+                  "flow_resistivity_Pa_s_per_m2": None if ground is None else float(ground.flow_resistivity)}
+    result = {"bands": bands, "power_W": {**power, "total": total}, "Lw_dB": L, "LwA_dB": LA, "ground": ground_doc,
               "unit_force_W_per_N2": W1, "load_freqs_Hz": f_pts, "load_df_Hz": df,
               "force_psd": force_spectra, "wheelsets": groups, "speed_m_per_s": v, "tables": tables,
               "a_weighting_dB": A, "per_wheelset": per_wheelset,
@@ -417,6 +506,9 @@ def _write(result: dict, out: Path, table) -> list:
                                                for k, v in pb.items()},
         "welch": {"window": "hann", "segment_s": WELCH_SEGMENT_S, "overlap": 0.5, "mean_removed": True},
         "wheelsets": result["wheelsets"],
+        # the BEM's ground plane beside rail (the slab top) and slab; the pass-by propagation
+        # (acoustics.rail_passby) assumes a reflecting ground in either case
+        "ground": result["ground"],
     }
     (out / "noise.json").write_text(json.dumps(doc, indent=1) + "\n")
     files.append(out / "noise.json")
