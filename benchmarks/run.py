@@ -15,6 +15,8 @@
    (full vehicle, 8 FMUs), split into FMU, vehicle and loop, against plain casadi calls.
 6. Python (benchmarks/can_bench.py): round-trip latency and step rate of the CAN bridge over the
    virtual bus, against the direct run.
+7. Python (benchmarks/sweep_bench.py): parameter sweeps on Dask distributed: speed-up of 2 workers
+   over the serial run, the overhead per case, and an extrapolation to N machines.
 Absolute times drift on shared machines; compare the ratios.
 """
 import glob
@@ -70,3 +72,4 @@ if __name__ == "__main__":
     subprocess.run([sys.executable, os.path.join(HERE, "fmu_rtf.py")], check=True)
     subprocess.run([sys.executable, os.path.join(HERE, "cosim_bench.py")], check=True)
     subprocess.run([sys.executable, os.path.join(HERE, "can_bench.py")], check=True)
+    subprocess.run([sys.executable, os.path.join(HERE, "sweep_bench.py")], check=True)

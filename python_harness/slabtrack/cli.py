@@ -2,7 +2,8 @@
 
 Commands: ``receptance``, ``moving-load``, ``decay``, ``dispersion`` and ``analyse`` (all
 four); ``fmu`` writes the track FMU; ``simulate`` runs a co-simulation (results.csv/.parquet/.json
-and plots; SIGTERM or Ctrl-C leave the partial result, marked incomplete, and return 130). Each
+and plots; SIGTERM or Ctrl-C leave the partial result, marked incomplete, and return 130); ``sweep`` runs a
+parameter study on Dask distributed (:mod:`slabtrack.sweep`). Each
 track-analysis command writes ``<name>.csv``, ``<name>.json`` (units, inputs, the complete track
 parameters used, results) and ``<name>.png`` into ``--out`` (default ``./results``) and
 prints the paths. Bad input prints ``error: <message>`` to stderr and returns 2; a
@@ -221,6 +222,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="flow resistivity, Pa s/m^2, of a locally reacting Delany-Bazley ground beside the slab "
                         "(e.g. 2e5 for grass; default: a rigid ground)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    p = sub.add_parser("sweep", help="a parameter study on Dask distributed: track analyses, co-simulations, noise",
+                       description="Run the cases of a study file (TOML: base case, parameters to vary, outputs; "
+                                   "docs/sweeps.md) on a local Dask cluster sized to the machine, an existing "
+                                   "cluster or serially. Writes results.parquet, study.json, per-case records "
+                                   "(a rerun skips finished cases), plots and sensitivity.csv into --out.")
+    p.add_argument("study", metavar="STUDY.toml", help="the study file")
+    p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT, help=f"study directory (default: ./{DEFAULT_OUT})")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="tcp://host:port of an existing Dask scheduler, or 'serial' for this process "
+                        "(default: a local cluster)")
+    p.add_argument("--workers", type=_count(1), default=None,
+                   help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--no-retry", action="store_true", help="do not rerun the cases that failed last time")
+    p.add_argument("--no-plots", action="store_true", help="no plots and no sensitivity ranking")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser
 
 
@@ -375,6 +392,24 @@ def run_noise(args) -> list:
     for pos, pb in res["passby"].items():
         print(f"pass-by at {pos}: L_pAeq,Tp {pb['LpAeq_Tp']:.1f} dB(A), TEL {pb['TEL']:.1f} dB(A)")
     return res["files"]
+
+
+def run_sweep(args) -> list:
+    from .sweep import load_study, run_study
+    _interrupt_on_sigterm()
+    if args.workers is not None and args.scheduler not in (None, "local"):
+        raise ParameterError("--workers", "no value with --scheduler (it sizes the local cluster only)", args.workers)
+    study = load_study(args.study)
+    table = run_study(study, args.out, scheduler=args.scheduler, n_workers=args.workers,
+                      progress=not args.no_progress, plots=not args.no_plots, retry_failed=not args.no_retry)
+    s = table.attrs["summary"]
+    kernels = (f"; kernels: {s['kernel_cache_misses']} built, {s['kernel_cache_hits']} loaded from the cache"
+               if s["kernel_cache_hits"] + s["kernel_cache_misses"] else "")
+    print(f"{s['cases']} cases: {s['ran']} run, {s['skipped']} finished before; {s['ok']} ok, {s['failed']} "
+          f"failed{kernels}; {s['wall_s']:.1f} s")
+    for row in table[table["status"] == "failed"].itertuples():
+        print(f"warning: case {row.case} failed: {row.error}", file=sys.stderr)
+    return [Path(f) for f in table.attrs["files"]]
 
 
 def run_can_vehicle(args) -> list:
@@ -601,9 +636,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .track import Track
     out = Path(args.out) if getattr(args, "out", None) else Path(DEFAULT_OUT)
     try:
-        if args.command in ("fmu", "simulate", "can-bridge", "can-vehicle", "noise"):
+        if args.command in ("fmu", "simulate", "can-bridge", "can-vehicle", "noise", "sweep"):
             written = {"fmu": run_fmu, "simulate": run_simulate, "can-bridge": run_can_bridge,
-                       "can-vehicle": run_can_vehicle, "noise": run_noise}[args.command](args)
+                       "can-vehicle": run_can_vehicle, "noise": run_noise, "sweep": run_sweep}[args.command](args)
             for path in written:
                 print(f"wrote {os.fspath(path)}")
             return EXIT_OK

@@ -308,3 +308,62 @@ def plot_noise(result: dict, out) -> list:
     ax.legend(fontsize=7)
     files.append(_save(fig, os.path.join(out, "noise_passby.png")))
     return files
+
+
+def plot_sweep_output(table, output: str, params: Sequence[str], path, unit: str = "",
+                      param_units: dict | None = None) -> str:
+    """One scalar output of a parameter study (:mod:`slabtrack.sweep`) against each varied
+    parameter, one panel per parameter: every finished case as a dot, the main-effect means
+    (the output averaged over the other parameters at each level) as a line. Log axes where the
+    values are positive and span more than a decade."""
+    ok = table[table["status"] == "ok"]
+    param_units = param_units or {}
+    fig, axes = _figure(len(params), height=2.6)
+    y_all = ok[output].to_numpy(dtype=float)
+    for ax, p in zip(axes, params):
+        x = ok[p].to_numpy(dtype=float)
+        ax.plot(x, y_all, "o", ms=3, color="0.6", label="cases")
+        levels = np.unique(x[np.isfinite(x)])
+        means = [np.nanmean(y_all[x == v]) for v in levels]
+        ax.plot(levels, means, "-", color="C0", lw=1.5, marker="s", ms=4, label="mean over the other parameters")
+        if levels.size and levels.min() > 0 and levels.max() / levels.min() > 10:
+            ax.set_xscale("log")
+        finite = y_all[np.isfinite(y_all)]
+        if finite.size and finite.min() > 0 and finite.max() / finite.min() > 10:
+            ax.set_yscale("log")
+        pu = param_units.get(p)
+        ax.set_xlabel(f"{p} ({pu})" if pu and pu != "-" else p)
+        ax.set_ylabel(f"({unit})" if unit else "")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_title(output, fontsize=9)
+    axes[0].legend(fontsize=7)
+    failed = int((table["status"] != "ok").sum())
+    if failed:
+        axes[-1].annotate(f"{failed} case(s) not finished or failed: not shown", (0.01, 0.02),
+                          xycoords="axes fraction", fontsize=7, color="C3")
+    return _save(fig, path)
+
+
+def plot_sweep_sensitivity(sens, path) -> str:
+    """The sensitivity ranking of a parameter study (:func:`slabtrack.sweep.sensitivity`): per
+    output (rows) the importance of each parameter (columns, the share of the output's main-effect
+    swing, 0..1, colour), annotated with its rank and the elasticity d ln(out)/d ln(param)."""
+    outputs = list(dict.fromkeys(sens["output"]))
+    params = list(dict.fromkeys(sens["parameter"]))
+    imp = np.full((len(outputs), len(params)), np.nan)
+    for r in sens.itertuples():
+        imp[outputs.index(r.output), params.index(r.parameter)] = r.importance
+    fig = Figure(figsize=(2.2 + 1.6 * len(params), 1.2 + 0.32 * len(outputs)), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    im = ax.imshow(imp, cmap="viridis", vmin=0.0, vmax=1.0, aspect="auto")
+    for r in sens.itertuples():
+        i, j = outputs.index(r.output), params.index(r.parameter)
+        e = "e = n/a" if not np.isfinite(r.elasticity) else f"e = {r.elasticity:+.2f}"
+        ax.text(j, i, f"#{int(r.rank)}  {e}", ha="center", va="center", fontsize=6,
+                color="w" if r.importance < 0.6 else "k")
+    ax.set_xticks(range(len(params)), params, rotation=20, fontsize=7)
+    ax.set_yticks(range(len(outputs)), outputs, fontsize=6)
+    ax.set_title("sensitivity: share of each output's main-effect swing (rank, elasticity)", fontsize=8)
+    fig.colorbar(im, ax=ax, label="importance", shrink=0.8)
+    return _save(fig, path)
