@@ -3,7 +3,9 @@
 //  1. initialization: the default kernel built cold, and loaded from the disk cache;
 //  2. one internal step (one force sample in, all four outputs out) of the TrackUnit against a
 //     naive direct convolution (a deque history, nearest phase row, modulo indexing), and against
-//     the step alone (outputs asked for only at communication points).
+//     the step alone (outputs asked for only at communication points);
+//  3. one internal step of a unit with 4 coupled contacts (the wheels of a car on one rail: 16
+//     pair kernels, 9 distinct offsets) against one uncoupled step (the aim: at most 16x).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -101,6 +103,42 @@ int main(int argc, char** argv) {
   std::printf("  (TrackUnit with all outputs asked for every step, as at a communication step of one internal step;\n"
               "   %.3f us when the outputs are read every 50 steps)\n", 1e6 * t_step_only);
   std::printf("  real-time factor of the unit alone at dt = %g s: %.0f\n", dt, dt / t_unit);
+
+  // ---- 3. four coupled contacts
+  // The timing does not depend on the kernel values: the 9 offset kernels reuse the loaded
+  // kernel's numbers (with their own offsets and seats), so no 9-offset build is needed here.
+  {
+    const std::vector<double> wheels = {0.0, 2.5, 17.5, 20.0};
+    ContactKernels ck;
+    ck.wheel_offsets = wheels;
+    const std::vector<double> offs = pair_offsets(wheels, ck.pair);
+    for (double xi : offs)
+      ck.kernels.push_back(std::make_shared<const MovingKernel>(kernel->dt(), kernel->cell_length(), kernel->phase_origin(),
+                                                                kernel->phases(), kernel->lags(), kernel->data(), kernel->seats(),
+                                                                kernel->fasteners(), xi));
+    TrackUnit u4(ck, v, 0.01);
+    TrackUnit u1(kernel, v, 0.01);
+    u4.set_position(0.0);
+    u1.set_position(0.0);
+    auto run = [&](TrackUnit& u, int m) {
+      const auto start = Clock::now();
+      for (int k = 0; k < m; ++k) {
+        u.step(k * dt, dt);
+        for (int c = 0; c < u.contacts(); ++c) u.set_force(c, 1e4 * std::cos(w * (k + 1) * dt + c));
+        u.set_position(v * (k + 1) * dt);
+        for (int c = 0; c < u.contacts(); ++c) {
+          const UnitOutputs y = u.outputs(c);
+          sink += y.rail_displacement + y.rail_velocity + y.slab_displacement + y.pad_force;
+        }
+      }
+      return since(start) / m;
+    };
+    const double t1 = run(u1, 50000), t4 = run(u4, 20000);
+    std::printf("internal step, 4 coupled contacts (wheels 0, 2.5, 17.5, 20 m; %zu offset kernels), all outputs of all contacts:\n",
+                offs.size());
+    std::printf("  %.2f us against %.2f us for one uncoupled contact: %.1fx (aim <= 16x; 4 separate instances: 4x)\n", 1e6 * t4,
+                1e6 * t1, t4 / t1);
+  }
   std::printf("(checksum %.3e)\n", sink);
   return 0;
 }

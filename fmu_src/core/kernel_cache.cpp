@@ -15,7 +15,7 @@ namespace slabtrack {
 namespace {
 
 constexpr char kMagic[8] = {'S', 'L', 'A', 'B', 'K', 'E', 'R', 'N'};
-constexpr std::uint32_t kFormat = 1;  // the file layout
+constexpr std::uint32_t kFormat = 2;  // the file layout (2: the observer offset)
 #ifndef SLABTRACK_KERNEL_SOURCE_HASH
 #error "SLABTRACK_KERNEL_SOURCE_HASH (a hash of the core sources, from CMake) is required"
 #endif
@@ -52,7 +52,7 @@ bool read(const std::vector<char>& b, std::size_t& at, T* x, std::size_t n) {
 
 }  // namespace
 
-std::string kernel_key(const TrackParams& p, double speed, const KernelOptions& o) {
+std::string kernel_key(const TrackParams& p, double speed, const KernelOptions& o, double offset) {
   std::ostringstream s;
   s << "slabtrack-kernel-format=" << kFormat << "\nsource=" << kSourceHash << '\n';
   add(s, "rail.E", p.rail.E);
@@ -101,6 +101,7 @@ std::string kernel_key(const TrackParams& p, double speed, const KernelOptions& 
   s << "q.octaves=" << q.octaves << '\n';
   add(s, "q.octave_growth", q.octave_growth);
   s << "q.tail_correction=" << q.tail_correction << '\n';
+  add(s, "offset", offset);
   return s.str();
 }
 
@@ -123,9 +124,10 @@ std::shared_ptr<const MovingKernel> load_kernel(const std::string& dir, const st
   if (!read(b, at, &klen, 1) || klen != key.size() || at + klen > b.size()) return nullptr;
   if (std::memcmp(b.data() + at, key.data(), klen) != 0) return nullptr;
   at += klen;
-  double dt, L, phi0;
+  double dt, L, phi0, offset;
   std::int32_t P, lags;
-  if (!read(b, at, &dt, 1) || !read(b, at, &L, 1) || !read(b, at, &phi0, 1) || !read(b, at, &P, 1) || !read(b, at, &lags, 1))
+  if (!read(b, at, &dt, 1) || !read(b, at, &L, 1) || !read(b, at, &phi0, 1) || !read(b, at, &offset, 1) || !read(b, at, &P, 1) ||
+      !read(b, at, &lags, 1))
     return nullptr;
   if (P < 1 || lags < 1 || static_cast<std::size_t>(P) * lags > (b.size() / sizeof(double))) return nullptr;
   std::vector<std::int32_t> seat32(P);
@@ -138,7 +140,7 @@ std::shared_ptr<const MovingKernel> load_kernel(const std::string& dir, const st
   if (at + sizeof sum != b.size()) return nullptr;
   try {
     return std::make_shared<MovingKernel>(dt, L, phi0, P, lags, std::move(data), std::vector<int>(seat32.begin(), seat32.end()),
-                                          std::move(fasteners));
+                                          std::move(fasteners), offset);
   } catch (const std::exception&) {
     return nullptr;
   }
@@ -150,11 +152,12 @@ bool save_kernel(const std::string& dir, const std::string& key, const MovingKer
   const std::uint64_t klen = key.size();
   write(b, &klen, 1);
   write(b, key.data(), key.size());
-  const double dt = k.dt(), L = k.cell_length(), phi0 = k.phase_origin();
+  const double dt = k.dt(), L = k.cell_length(), phi0 = k.phase_origin(), offset = k.offset();
   const std::int32_t P = k.phases(), lags = k.lags();
   write(b, &dt, 1);
   write(b, &L, 1);
   write(b, &phi0, 1);
+  write(b, &offset, 1);
   write(b, &P, 1);
   write(b, &lags, 1);
   const std::vector<std::int32_t> seat32(k.seats().begin(), k.seats().end());

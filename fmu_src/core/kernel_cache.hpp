@@ -9,9 +9,9 @@
 
 namespace slabtrack {
 
-/// The cache key: the kernel format version, every track parameter, the speed and the kernel
-/// options, written exactly (hexadecimal floating point).
-std::string kernel_key(const TrackParams& p, double speed, const KernelOptions& opt);
+/// The cache key: the kernel format version, every track parameter, the speed, the kernel
+/// options and the observer offset, written exactly (hexadecimal floating point).
+std::string kernel_key(const TrackParams& p, double speed, const KernelOptions& opt, double offset = 0.0);
 
 /// The kernel stored under key in directory dir, or nullptr (missing, damaged or another key).
 std::shared_ptr<const MovingKernel> load_kernel(const std::string& dir, const std::string& key);

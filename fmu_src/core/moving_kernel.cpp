@@ -67,25 +67,46 @@ std::pair<int, double> nearest_fastener(const std::vector<double>& a, double L, 
 
 }  // namespace
 
-MovingKernel::MovingKernel(const TrackModel& model, double v, const KernelOptions& opt)
-    : dt_(opt.dt), L_(model.cell_length()) {
+MovingKernel::MovingKernel(const TrackModel& model, double v, const KernelOptions& opt, double offset) {
+  auto set = build(model, v, opt, {offset});
+  *this = *set.front();
+}
+
+std::vector<std::shared_ptr<const MovingKernel>> MovingKernel::build(const TrackModel& model, double v, const KernelOptions& opt,
+                                                                     const std::vector<double>& offsets) {
   validate(opt);
+  if (offsets.empty()) throw ParameterError("offsets", "at least one offset", 0.0);
+  for (double xi : offsets)
+    if (!std::isfinite(xi) || std::abs(xi) > 1e4) throw ParameterError("offsets", "finite offsets within 10 km", xi);
   const TrackParams& tp = model.params();
-  phi0_ = tp.fastener.positions.front();
-  fasteners_ = tp.fastener.positions;
-  phases_ = opt.phases;
-  lags_ = lag_count(opt);
+  const int Q = static_cast<int>(offsets.size());
+  std::vector<std::unique_ptr<MovingKernel>> ks;
+  for (int q = 0; q < Q; ++q) {
+    ks.emplace_back(new MovingKernel());
+    MovingKernel& k = *ks[q];
+    k.dt_ = opt.dt;
+    k.L_ = model.cell_length();
+    k.phi0_ = tp.fastener.positions.front();
+    k.fasteners_ = tp.fastener.positions;
+    k.phases_ = opt.phases;
+    k.lags_ = lag_count(opt);
+    k.offset_ = offsets[q];
+  }
+  const double L_ = model.cell_length(), phi0_ = tp.fastener.positions.front();
+  const int lags_ = lag_count(opt);
   const int n_fft = opt.oversampling * lags_;
   const double df = 1.0 / (n_fft * opt.dt);
   const double f_max = opt.f_max > 0.0 ? opt.f_max : 0.5 / opt.dt;
   const int M = std::min(static_cast<int>(std::floor(f_max / df + 1e-9)), n_fft / 2);
-  const int P = phases_, H = opt.n_harmonics;
+  const int P = opt.phases, H = opt.n_harmonics;
 
-  std::vector<double> phis(P), seat_x(P);
-  seat_.resize(P);
-  for (int j = 0; j < P; ++j) {
-    phis[j] = phi0_ + j * L_ / P;
-    std::tie(seat_[j], seat_x[j]) = nearest_fastener(tp.fastener.positions, L_, phis[j]);
+  // seat_x[q][j]: the fastener nearest the observer phi_j + offset_q.
+  std::vector<double> phis(P);
+  std::vector<std::vector<double>> seat_x(Q, std::vector<double>(P));
+  for (int j = 0; j < P; ++j) phis[j] = phi0_ + j * L_ / P;
+  for (int q = 0; q < Q; ++q) {
+    ks[q]->seat_.resize(P);
+    for (int j = 0; j < P; ++j) std::tie(ks[q]->seat_[j], seat_x[q][j]) = nearest_fastener(tp.fastener.positions, L_, phis[j] + offsets[q]);
   }
   // phase(j, n) = exp(i 2 pi n (phi_j - phi0) / L) exp(i 2 pi n phi0 / L)
   Eigen::MatrixXcd phase(P, 2 * H + 1);
@@ -94,8 +115,8 @@ MovingKernel::MovingKernel(const TrackModel& model, double v, const KernelOption
   Eigen::VectorXcd nfac(2 * H + 1);  // i 2 pi n v / L
   for (int n = -H; n <= H; ++n) nfac(n + H) = kI * (2.0 * kPi * n * v / L_);
 
-  // E[o](j, m): envelopes at the carriers.
-  std::vector<Eigen::MatrixXcd> E(kKernelOutputs, Eigen::MatrixXcd::Zero(P, M + 1));
+  // E[q][o](j, m): envelopes at the carriers, offset q.
+  std::vector<std::vector<Eigen::MatrixXcd>> E(Q, std::vector<Eigen::MatrixXcd>(kKernelOutputs, Eigen::MatrixXcd::Zero(P, M + 1)));
   MovingOptions q = opt.quadrature;
   q.envelopes = false;
   // The rail-seat quantities of a standing track from stationary receptances: the support under
@@ -111,25 +132,30 @@ MovingKernel::MovingKernel(const TrackModel& model, double v, const KernelOption
       const cd kp = spring_stiffness(tp.fastener.stiffness, tp.fastener.loss_factor, tp.fastener.dashpot, W);
       StationaryOptions so;
       so.rel_tol = 1e-6;
-      for (int j = 0; j < P; ++j) {
-        const double xs = seat_x[j];
-        const StationaryResult r = model.stationary(f, phis[j], {phis[j], xs}, {xs}, so);
-        cd u = r.rail(0), us = r.slab(0), pad = kp * (r.rail(1) - r.slab(0));
-        if (static_limit) u = u.real(), us = us.real(), pad = pad.real();
-        E[0](j, m) = u;
-        E[1](j, m) = kI * W * u;
-        E[2](j, m) = us;
-        E[3](j, m) = pad;
-      }
+      for (int iq = 0; iq < Q; ++iq)
+        for (int j = 0; j < P; ++j) {
+          const double xs = seat_x[iq][j];
+          const StationaryResult r = model.stationary(f, phis[j], {phis[j] + offsets[iq], xs}, {xs}, so);
+          cd u = r.rail(0), us = r.slab(0), pad = kp * (r.rail(1) - r.slab(0));
+          if (static_limit) u = u.real(), us = us.real(), pad = pad.real();
+          E[iq][0](j, m) = u;
+          E[iq][1](j, m) = kI * W * u;
+          E[iq][2](j, m) = us;
+          E[iq][3](j, m) = pad;
+        }
       return;
     }
     MovingOptions qm = q;
     if (opt.thin_above > 0.0 && f > opt.thin_above) qm.db_max = kThinDbMax;
-    const MovingResult r = model.moving(v, f, phis, H, qm);
-    E[0].col(m) = phase * r.harmonics;
-    E[1].col(m) = phase * ((kI * W + nfac.array()) * r.harmonics.array()).matrix();
-    E[2].col(m) = r.slab_seat;
-    E[3].col(m) = r.pad;
+    const std::vector<MovingResult> rs = Q == 1 && offsets[0] == 0.0 ? std::vector<MovingResult>{model.moving(v, f, phis, H, qm)}
+                                                                     : model.moving_offsets(v, f, phis, offsets, H, qm);
+    for (int iq = 0; iq < Q; ++iq) {
+      const MovingResult& r = rs[iq];
+      E[iq][0].col(m) = phase * r.harmonics;
+      E[iq][1].col(m) = phase * ((kI * W + nfac.array()) * r.harmonics.array()).matrix();
+      E[iq][2].col(m) = r.slab_seat;
+      E[iq][3].col(m) = r.pad;
+    }
   };
   // The carriers solved: all up to thin_above, every 2nd up to 2.5 thin_above, every 4th above (the
   // Kelvin-Voigt damping grows with frequency, so E is smooth there), and the last one; the others
@@ -169,15 +195,17 @@ MovingKernel::MovingKernel(const TrackModel& model, double v, const KernelOption
     for (int m = solve[k] + 1; m < solve[k + 1]; ++m) {
       // Lagrange weights through solve[k-1 .. k+2] (clipped to the ends).
       const int lo = std::max(0, k - 1), hi = std::min(n_solve - 1, k + 2);
-      for (int o = 0; o < kKernelOutputs; ++o) E[o].col(m).setZero();
+      for (auto& Eq : E)
+        for (int o = 0; o < kKernelOutputs; ++o) Eq[o].col(m).setZero();
       for (int a = lo; a <= hi; ++a) {
         double w = 1.0;
         for (int b = lo; b <= hi; ++b)
           if (b != a) w *= static_cast<double>(m - solve[b]) / (solve[a] - solve[b]);
-        for (int o = 0; o < kKernelOutputs; ++o) E[o].col(m) += w * E[o].col(solve[a]);
+        for (auto& Eq : E)
+          for (int o = 0; o < kKernelOutputs; ++o) Eq[o].col(m) += w * Eq[o].col(solve[a]);
       }
     }
-  carriers_solved_ = n_solve;
+  for (auto& k : ks) k->carriers_solved_ = n_solve;
 
   // The discrete kernel for a force that is piecewise linear between the samples (first-order
   // hold): c_i = int h(s) Lambda(s/dt - i) ds, Lambda the unit hat, i.e.
@@ -228,42 +256,49 @@ MovingKernel::MovingKernel(const TrackModel& model, double v, const KernelOption
   const double c0_jump = opt.dt * (xb - 1.0 + std::exp(-xb)) / (xb * xb);
   const double ci_jump = opt.dt * 2.0 * (std::cosh(xb) - 1.0) / (xb * xb);
 
-  data_.assign(static_cast<std::size_t>(kKernelOutputs) * P * lags_, 0.0);
   Eigen::VectorXd rhs(n_fit);
-  for (int o = 0; o < kKernelOutputs; ++o)
-    for (int j = 0; j < P; ++j) {
-      std::fill(X.begin(), X.end(), cd(0.0));
-      for (int m = 0; m <= M; ++m) X[m] = taper[m] * E[o](j, m);
-      inverse(c);
-      for (int r = 0; r < n_fit; ++r) rhs(r) = c[n_fft - n_fit + r];
-      const Eigen::Vector2d JD = n_fit >= 2 ? Eigen::Vector2d(S_qr.solve(rhs)) : Eigen::Vector2d::Zero();
-      std::fill(X.begin(), X.end(), cd(0.0));
-      for (int m = 0; m <= M; ++m) X[m] = taper[m] * hat[m] * (E[o](j, m) - JD(0) * jump_shape(m) - JD(1));
-      inverse(c);
-      // What the fit left at s < 0 (small now) is folded onto lags 0..2 with its moments 0..2
-      // kept (x0 + x1 + x2 = m0, x1 + 2 x2 = m1, x1 + 4 x2 = m2), so the static response is exact.
-      double m0 = 0.0, m1 = 0.0, m2 = 0.0;
-      for (int i = n_fft - n_fit; i < n_fft; ++i) {
-        const double si = -(n_fft - i);
-        m0 += c[i];
-        m1 += si * c[i];
-        m2 += si * si * c[i];
+  for (int iq = 0; iq < Q; ++iq) {
+    std::vector<double>& data_ = ks[iq]->data_;
+    data_.assign(static_cast<std::size_t>(kKernelOutputs) * P * lags_, 0.0);
+    for (int o = 0; o < kKernelOutputs; ++o)
+      for (int j = 0; j < P; ++j) {
+        std::fill(X.begin(), X.end(), cd(0.0));
+        for (int m = 0; m <= M; ++m) X[m] = taper[m] * E[iq][o](j, m);
+        inverse(c);
+        for (int r = 0; r < n_fit; ++r) rhs(r) = c[n_fft - n_fit + r];
+        const Eigen::Vector2d JD = n_fit >= 2 ? Eigen::Vector2d(S_qr.solve(rhs)) : Eigen::Vector2d::Zero();
+        std::fill(X.begin(), X.end(), cd(0.0));
+        for (int m = 0; m <= M; ++m) X[m] = taper[m] * hat[m] * (E[iq][o](j, m) - JD(0) * jump_shape(m) - JD(1));
+        inverse(c);
+        // What the fit left at s < 0 (small now) is folded onto lags 0..2 with its moments 0..2
+        // kept (x0 + x1 + x2 = m0, x1 + 2 x2 = m1, x1 + 4 x2 = m2), so the static response is exact.
+        double m0 = 0.0, m1 = 0.0, m2 = 0.0;
+        for (int i = n_fft - n_fit; i < n_fft; ++i) {
+          const double si = -(n_fft - i);
+          m0 += c[i];
+          m1 += si * c[i];
+          m2 += si * si * c[i];
+        }
+        const double x2 = 0.5 * (m2 - m1), x1 = m1 - 2.0 * x2;
+        c[0] += m0 - x1 - x2;
+        c[1] += x1;
+        c[2] += x2;
+        double* dst = data_.data() + (static_cast<std::size_t>(o) * P + j) * lags_;
+        for (int i = 0; i < lags_; ++i) dst[i] = c[i] + JD(0) * (i == 0 ? c0_jump : ci_jump * std::exp(-xb * i));
+        dst[0] += JD(1);
       }
-      const double x2 = 0.5 * (m2 - m1), x1 = m1 - 2.0 * x2;
-      c[0] += m0 - x1 - x2;
-      c[1] += x1;
-      c[2] += x2;
-      double* dst = data_.data() + (static_cast<std::size_t>(o) * P + j) * lags_;
-      for (int i = 0; i < lags_; ++i) dst[i] = c[i] + JD(0) * (i == 0 ? c0_jump : ci_jump * std::exp(-xb * i));
-      dst[0] += JD(1);
-    }
+    E[iq].clear();  // what this offset needed: free it for the next
+  }
+  std::vector<std::shared_ptr<const MovingKernel>> out;
+  for (auto& k : ks) out.push_back(std::make_shared<const MovingKernel>(std::move(*k)));
+  return out;
 }
 
 MovingKernel::MovingKernel(double dt, double cell_length, double phase_origin, int phases, int lags,
-                           std::vector<double> data, std::vector<int> seat, std::vector<double> fasteners)
-    : dt_(dt), L_(cell_length), phi0_(phase_origin), phases_(phases), lags_(lags), data_(std::move(data)),
+                           std::vector<double> data, std::vector<int> seat, std::vector<double> fasteners, double offset)
+    : dt_(dt), L_(cell_length), phi0_(phase_origin), offset_(offset), phases_(phases), lags_(lags), data_(std::move(data)),
       seat_(std::move(seat)), fasteners_(std::move(fasteners)) {
-  if (!(dt > 0.0) || !(cell_length > 0.0) || phases < 1 || lags < 1 || fasteners_.empty() ||
+  if (!(dt > 0.0) || !(cell_length > 0.0) || !std::isfinite(offset) || phases < 1 || lags < 1 || fasteners_.empty() ||
       data_.size() != static_cast<std::size_t>(kKernelOutputs) * phases * lags || seat_.size() != static_cast<std::size_t>(phases))
     throw NumericalError("moving kernel: inconsistent sizes in a stored kernel");
   for (int k : seat_)
@@ -279,7 +314,7 @@ MovingKernel::Phase MovingKernel::phase(double x) const {
   if (p.j < 0) p.j = 0;
   p.frac = std::min(std::max(s - p.j, 0.0), 1.0);
   p.j1 = p.j + 1 == phases_ ? 0 : p.j + 1;
-  p.seat = nearest_fastener(fasteners_, L_, x).first;
+  p.seat = nearest_fastener(fasteners_, L_, x + offset_).first;
   return p;
 }
 
@@ -307,6 +342,17 @@ double MovingKernel::convolve_from(KernelOutput o, const Phase& ph, int first, c
   const double a = dot(row(o, b.a) + first, F, m);
   if (b.w == 0.0) return a;
   return a + b.w * (dot(row(o, b.b) + first, F, m) - a);
+}
+
+double MovingKernel::convolve_from(KernelOutput o, const Phase& ph, int first, const float* F, int n, const float* rows_f) const {
+  const int m = std::max(0, std::min(n, lags_ - first));
+  if (m == 0) return 0.0;
+  const Blend b = blend(o, ph);
+  auto rowf = [&](int j) { return rows_f + (static_cast<std::size_t>(o) * phases_ + j) * lags_ + first; };
+  using V = Eigen::Map<const Eigen::VectorXf>;
+  const double a = V(rowf(b.a), m).dot(V(F, m));
+  if (b.w == 0.0) return a;
+  return a + b.w * (static_cast<double>(V(rowf(b.b), m).dot(V(F, m))) - a);
 }
 
 double MovingKernel::feedthrough(KernelOutput o, const Phase& ph) const {

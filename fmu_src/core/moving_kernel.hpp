@@ -21,6 +21,7 @@
 // The kernel is causal only if the track's damping is: build it for kelvin_voigt_equivalent().
 #pragma once
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "track.hpp"
@@ -55,22 +56,30 @@ void validate(const KernelOptions& opt);
 
 class MovingKernel {
  public:
-  /// Builds the kernel for the track at speed v [m/s] (0 <= v < critical speed).
-  MovingKernel(const TrackModel& model, double v, const KernelOptions& opt);
+  /// Builds the kernel for the track at speed v [m/s] (0 <= v < critical speed), observed at
+  /// `offset` [m] from the load (0: at the load; xi > 0: ahead of it, the cross term between
+  /// two contacts xi apart; docs/fmu.md, "Several contacts").
+  MovingKernel(const TrackModel& model, double v, const KernelOptions& opt, double offset = 0.0);
+  /// The kernels for several offsets in one pass over the carriers (one Floquet solve per
+  /// wavenumber serves them all); result q belongs to offsets[q].
+  static std::vector<std::shared_ptr<const MovingKernel>> build(const TrackModel& model, double v, const KernelOptions& opt,
+                                                                const std::vector<double>& offsets);
   /// Restores a kernel from its parts (the disk cache); checks the sizes.
   MovingKernel(double dt, double cell_length, double phase_origin, int phases, int lags, std::vector<double> data,
-               std::vector<int> seat, std::vector<double> fasteners);
+               std::vector<int> seat, std::vector<double> fasteners, double offset = 0.0);
 
   int lags() const { return lags_; }
   int phases() const { return phases_; }
   double dt() const { return dt_; }
   double cell_length() const { return L_; }
   double phase_origin() const { return phi0_; }
+  /// Where the response is observed, from the load [m].
+  double offset() const { return offset_; }
   /// c_i(phi_j) for output o, i = 0..lags-1 [m/N, m/(s N), m/N, N/N].
   const double* row(KernelOutput o, int j) const {
     return data_.data() + (static_cast<std::size_t>(o) * phases_ + j) * lags_;
   }
-  /// Index (within the cell) of the fastener nearest phase sample j.
+  /// Index (within the cell) of the fastener nearest the observer of phase sample j.
   int seat(int j) const { return seat_[j]; }
   const std::vector<double>& data() const { return data_; }
   const std::vector<int>& seats() const { return seat_; }
@@ -83,8 +92,9 @@ class MovingKernel {
   struct Phase {
     int j = 0, j1 = 0;  ///< the samples around x (j1 = j + 1 mod P)
     double frac = 0.0;  ///< (x - phi_j) / (L / P) in [0, 1)
-    int seat = 0;       ///< the fastener nearest x (the rail-seat outputs take the row of this fastener)
+    int seat = 0;       ///< the fastener nearest the observer x + offset (the rail-seat outputs take its rows)
   };
+  /// x is the load's position.
   Phase phase(double x) const;
 
   /// y = sum_i c_i(phi) F_i for a force history newest first (F[0] = F_k), n >= 1 samples (the
@@ -96,6 +106,11 @@ class MovingKernel {
   }
   /// sum_{i < n} c_(first + i)(phi) F[i]: the history aligned to lag `first` (n + first <= lags).
   double convolve_from(KernelOutput o, const Phase& ph, int first, const double* F, int n) const;
+  /// The same in single precision, with `rows_f` a float copy of data() (same layout) and a float
+  /// history, summed in float: half the memory traffic and twice the SIMD width, for the cross
+  /// terms of several contacts, whose rounding (about 1e-7 of the term) is far below the kernel's
+  /// accuracy (1e-3).
+  double convolve_from(KernelOutput o, const Phase& ph, int first, const float* F, int n, const float* rows_f) const;
   /// c_0(phi): the instantaneous response to the newest sample.
   double feedthrough(KernelOutput o, const Phase& ph) const;
 
@@ -105,7 +120,8 @@ class MovingKernel {
     double w;  // value = row a + w (row b - row a)
   };
   Blend blend(KernelOutput o, const Phase& ph) const;
-  double dt_ = 0.0, L_ = 0.0, phi0_ = 0.0;
+  MovingKernel() = default;
+  double dt_ = 0.0, L_ = 0.0, phi0_ = 0.0, offset_ = 0.0;
   int phases_ = 0, lags_ = 0, carriers_solved_ = 0;
   std::vector<double> data_;  // [output][phase][lag]
   std::vector<int> seat_;

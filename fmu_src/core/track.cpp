@@ -365,6 +365,44 @@ MovingOptions TrackModel::resolved(const MovingOptions& opt, double W, double v)
 
 MovingResult TrackModel::moving(double v, double f, const std::vector<double>& positions, int n_harmonics,
                                 const MovingOptions& opt) const {
+  return moving_impl(v, f, positions, {}, n_harmonics, opt).front();
+}
+
+std::vector<MovingResult> TrackModel::moving_offsets(double v, double f, const std::vector<double>& positions,
+                                                     const std::vector<double>& offsets, int n_harmonics,
+                                                     const MovingOptions& opt) const {
+  require_finite("offsets", offsets);
+  std::vector<double> nonzero;
+  for (double xi : offsets)
+    if (xi != 0.0) nonzero.push_back(xi);
+  std::vector<MovingResult> all = moving_impl(v, f, positions, nonzero, n_harmonics, opt);
+  std::vector<MovingResult> out;
+  std::size_t next = 1;
+  for (double xi : offsets) out.push_back(xi == 0.0 ? all.front() : all[next++]);
+  return out;
+}
+
+namespace {
+// sin(x)/x
+double sinc(double x) { return std::abs(x) < 1e-8 ? 1.0 - x * x / 6.0 : std::sin(x) / x; }
+// The offset terms oscillate as exp(i b d) over the wavenumber step h. Where h |d| / 2 is below
+// this, the plain midpoint rule resolves them (and stays exponentially accurate on a uniform
+// piece); above it, on the coarse outer octaves, Filon's weight h sinc(h d / 2) (exact for a
+// piecewise constant rest of the integrand) keeps the unresolved oscillation from aliasing.
+constexpr double kFilonAbove = 0.5;
+// The wavenumber step for offsets: at most this over the largest |xi| [rad] (0.35 keeps the
+// 17.5 m cross term within 2e-4 of the point receptance at 1 kHz; docs/theory.md).
+constexpr double kOffsetStepPhase = 0.7;
+}  // namespace
+
+// The moving load at offset 0 (the exact envelopes, as documented at moving()) and, for each
+// nonzero offset xi, the observer at x_load + xi: the same integrand times exp(i k_n xi). The
+// step is capped at kOffsetStepPhase / max |xi|, the weights switch to Filon's where the step
+// does not resolve exp(i b xi), and the last-octave tail doubling of the point terms is not
+// applied to the offset terms (an oscillating tail has no O(1/B) part).
+std::vector<MovingResult> TrackModel::moving_impl(double v, double f, const std::vector<double>& positions,
+                                                  const std::vector<double>& offsets, int n_harmonics,
+                                                  const MovingOptions& opt) const {
   check_speed(v);
   if (v == 0.0) require_positive("freq", f, "Hz");
   else require_range("freq", f, 0.0, std::numeric_limits<double>::max(), "Hz");
@@ -394,7 +432,11 @@ MovingResult TrackModel::moving(double v, double f, const std::vector<double>& p
       }
   }
   const int NH = 2 * n_harmonics + 1;
-  const MovingGrid grid = moving_grid(rail_, W, v, resolved(opt, W, v));
+  MovingOptions ro = resolved(opt, W, v);
+  double xi_max = 0.0;
+  for (double xi : offsets) xi_max = std::max(xi_max, std::abs(xi));
+  if (xi_max > 0.0) ro.db = std::min(ro.db, kOffsetStepPhase / xi_max);
+  const MovingGrid grid = moving_grid(rail_, W, v, ro);
 
   const HarmonicPhases phase(a, L, n_harmonics);
   // Equally spaced positions (the FMU kernel's phases) get their phase factors by recurrence.
@@ -415,6 +457,37 @@ MovingResult TrackModel::moving(double v, double f, const std::vector<double>& p
     e_max = std::max(e_max, z_exp[i]);
   }
   std::vector<cd> zpow(e_max - e_min + 1);
+
+  // The offsets: the fastener nearest each observer p_i + xi (index, cell, and its distance from
+  // the load, which sets the oscillation of the rail-seat terms).
+  const int Q = static_cast<int>(offsets.size());
+  std::vector<int> off_k(static_cast<std::size_t>(Q) * P), off_e(static_cast<std::size_t>(Q) * P);
+  std::vector<double> off_d(static_cast<std::size_t>(Q) * P), filon(static_cast<std::size_t>(Q) * P);
+  std::vector<double> filon_rail(Q);
+  int q_min = 0, q_max = 0;
+  for (int q = 0; q < Q; ++q)
+    for (int i = 0; i < P; ++i) {
+      const double xr = pcell[i] + offsets[q];
+      const int c0 = static_cast<int>(std::floor(xr / L));
+      double best = std::numeric_limits<double>::infinity();
+      int bk = 0, bj = 0;
+      for (int j = c0 - 1; j <= c0 + 1; ++j)
+        for (int k = 0; k < N; ++k) {
+          const double d = std::abs(xr - (a[k] + j * L));
+          if (d < best) best = d, bk = k, bj = j;
+        }
+      const std::size_t qi = static_cast<std::size_t>(q) * P + i;
+      off_k[qi] = bk;
+      off_d[qi] = a[bk] + bj * L - pcell[i];
+      // exp(-i b p_i) z^bj, = exp(-i b x_i) z^(shift_i + bj) for uniform positions (by recurrence)
+      off_e[qi] = (uniform ? shift[i] : 0) + bj;
+      q_min = std::min(q_min, off_e[qi]);
+      q_max = std::max(q_max, off_e[qi]);
+    }
+  std::vector<cd> qpow(Q > 0 ? q_max - q_min + 1 : 0), qback(Q > 0 ? P : 0), qphase(Q);
+  std::vector<Eigen::VectorXcd> q_harm(Q, Eigen::VectorXcd::Zero(NH)), q_pad(Q, Eigen::VectorXcd::Zero(P)),
+      q_seat(Q, Eigen::VectorXcd::Zero(P));
+  double filon_step = -1.0;  // the step the Filon weights were computed for
 
   MovingResult out;
   out.rail = Eigen::VectorXcd::Zero(P);
@@ -450,6 +523,33 @@ MovingResult TrackModel::moving(double v, double f, const std::vector<double>& p
     out.harmonics += h * U;
     S.noalias() = fp.H * R;  // support displacement at the fasteners
     const cd z = G.z();  // exp(i b L)
+    if (Q > 0) {
+      if (h != filon_step) {
+        filon_step = h;
+        auto w = [&](double d) {
+          const double x = 0.5 * h * std::abs(d);
+          return x < kFilonAbove ? h : h * sinc(x);
+        };
+        for (int q = 0; q < Q; ++q) filon_rail[q] = w(offsets[q]);
+        for (std::size_t qi = 0; qi < filon.size(); ++qi) filon[qi] = w(off_d[qi]);
+      }
+      for (int q = 0; q < Q; ++q) q_harm[q] += (filon_rail[q] * std::exp(kI * (b * offsets[q]))) * U;
+      for (int e = q_min; e <= q_max; ++e) qpow[e - q_min] = std::pow(z, e);
+      if (uniform) {
+        cd back = std::exp(-kI * (b * positions[0]));
+        const cd step = std::exp(-kI * (b * spacing));
+        for (int i = 0; i < P; ++i, back *= step) qback[i] = back;
+      } else {
+        for (int i = 0; i < P; ++i) qback[i] = std::exp(-kI * (b * pcell[i]));
+      }
+      for (int q = 0; q < Q; ++q)
+        for (int i = 0; i < P; ++i) {
+          const std::size_t qi = static_cast<std::size_t>(q) * P + i;
+          const cd c = filon[qi] * qback[i] * qpow[off_e[qi] - q_min];
+          q_pad[q](i) += c * R(off_k[qi]);
+          q_seat[q](i) += c * S(off_k[qi]);
+        }
+    }
     if (uniform && !opt.envelopes) {
       // The rail-seat quantities only (the FMU kernel): exp(-i b p_i) z^near_j = exp(-i b x_i) z^e_i.
       for (int e = e_min; e <= e_max; ++e) zpow[e - e_min] = std::pow(z, e);
@@ -507,7 +607,26 @@ MovingResult TrackModel::moving(double v, double f, const std::vector<double>& p
   out.slab_seat *= inv2pi;
   out.harmonics *= inv2pi;
   out.points = static_cast<int>(grid.b.size());
-  return out;
+  std::vector<MovingResult> all;
+  all.push_back(std::move(out));
+  for (int q = 0; q < Q; ++q) {
+    MovingResult r;
+    r.harmonics.resize(NH);
+    for (int n = -n_harmonics; n <= n_harmonics; ++n)
+      r.harmonics(n + n_harmonics) = q_harm[q](n + n_harmonics) * std::exp(kI * (2.0 * kPi * n * offsets[q] / L)) * inv2pi;
+    r.pad = q_pad[q] * inv2pi;
+    r.slab_seat = q_seat[q] * inv2pi;
+    r.rail.resize(P);
+    for (int i = 0; i < P; ++i) {
+      cd u = 0.0;
+      for (int n = -n_harmonics; n <= n_harmonics; ++n)
+        u += r.harmonics(n + n_harmonics) * std::exp(kI * (2.0 * kPi * n * pcell[i] / L));
+      r.rail(i) = u;
+    }
+    r.points = all.front().points;
+    all.push_back(std::move(r));
+  }
+  return all;
 }
 
 MovingSpectrum TrackModel::moving_spectrum(double v, double f, int n_harmonics, const MovingOptions& opt) const {

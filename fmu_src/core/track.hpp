@@ -96,6 +96,16 @@ class TrackModel {
   MovingResult moving(double v, double f, const std::vector<double>& positions, int n_harmonics,
                       const MovingOptions& opt = {}) const;
 
+  /// The same moving load observed at offsets xi [m] from it (x_load + xi, moving with it; xi > 0
+  /// ahead of the load): one result per offset, with the load positions p as above. For xi != 0:
+  /// `harmonics` are A_n(xi) (rail envelope at the observer = sum_n A_n(xi) exp(i 2 pi n p / L)),
+  /// `rail` is that sum at the positions, `pad` and `slab_seat` belong to the fastener nearest the
+  /// observer, and `slab` is empty. An offset of exactly 0 gives what moving() gives. One pass over
+  /// the wavenumbers serves all offsets (docs/theory.md, "Several contacts").
+  std::vector<MovingResult> moving_offsets(double v, double f, const std::vector<double>& positions,
+                                           const std::vector<double>& offsets, int n_harmonics,
+                                           const MovingOptions& opt = {}) const;
+
   /// The same integral, returned as its fixed-frame wavenumber-frequency content.
   MovingSpectrum moving_spectrum(double v, double f, int n_harmonics, const MovingOptions& opt = {}) const;
 
@@ -120,6 +130,8 @@ class TrackModel {
   struct FloquetPoint;  // per-b workspace
   void check_speed(double v) const;
   MovingOptions resolved(const MovingOptions& opt, double W, double v) const;
+  std::vector<MovingResult> moving_impl(double v, double f, const std::vector<double>& positions,
+                                        const std::vector<double>& offsets, int n_harmonics, const MovingOptions& opt) const;
   double compute_critical_speed() const;
 
   TrackParams p_;

@@ -46,7 +46,7 @@ void require_finite_input(const char* name, double x, const char* unit) {
 }
 
 constexpr char kMagic[8] = {'S', 'L', 'A', 'B', 'U', 'N', 'I', 'T'};
-constexpr std::uint32_t kStateVersion = 2;  // 2: word-wise checksum
+constexpr std::uint32_t kStateVersion = 3;  // 2: word-wise checksum; 3: several contacts
 
 template <class T>
 void put(std::vector<std::uint8_t>& b, const T& x) {
@@ -65,35 +65,144 @@ T get(const std::vector<std::uint8_t>& b, std::size_t& at) {
 
 }  // namespace
 
+std::vector<double> pair_offsets(const std::vector<double>& w, std::vector<int>& pair) {
+  const int N = static_cast<int>(w.size());
+  if (N < 1 || N > 64) throw ParameterError("wheels", "1 to 64 contacts", static_cast<double>(N));
+  if (w[0] != 0.0) throw ParameterError("wheel_offset[1]", "0 (offsets are measured from the first contact)", w[0]);
+  for (int i = 0; i < N; ++i) {
+    if (!std::isfinite(w[i]) || std::abs(w[i]) > 1e4)
+      throw ParameterError("wheel_offset[" + std::to_string(i + 1) + "]", "a finite offset within 10 km", w[i]);
+    for (int j = 0; j < i; ++j)
+      if (std::abs(w[i] - w[j]) < 1e-3)
+        throw ParameterError("wheel_offset[" + std::to_string(i + 1) + "]",
+                             "contacts at least 1 mm apart (contact " + std::to_string(j + 1) + " is at " + num(w[j]) + " m)", w[i]);
+  }
+  constexpr double kSame = 1e-9;  // [m]
+  std::vector<double> out;
+  pair.assign(static_cast<std::size_t>(N) * N, -1);
+  for (int i = 0; i < N; ++i)
+    for (int j = 0; j < N; ++j) {
+      const double d = i == j ? 0.0 : w[i] - w[j];
+      int found = -1;
+      for (std::size_t q = 0; q < out.size(); ++q)
+        if (std::abs(out[q] - d) <= kSame) found = static_cast<int>(q);
+      if (found < 0) {
+        found = static_cast<int>(out.size());
+        out.push_back(d);
+      }
+      pair[i * N + j] = found;
+    }
+  return out;
+}
+
+namespace {
+ContactKernels single(std::shared_ptr<const MovingKernel> k) {
+  ContactKernels c;
+  c.wheel_offsets = {0.0};
+  c.kernels = {std::move(k)};
+  c.pair = {0};
+  return c;
+}
+}  // namespace
+
 TrackUnit::TrackUnit(std::shared_ptr<const MovingKernel> kernel, double speed, double position_tolerance)
-    : K_(std::move(kernel)), v_(speed), tol_(position_tolerance), dt_(K_->dt()), n_(K_->lags()) {
+    : TrackUnit(single(std::move(kernel)), speed, position_tolerance) {}
+
+TrackUnit::TrackUnit(ContactKernels contacts, double speed, double position_tolerance)
+    : C_(std::move(contacts)), v_(speed), tol_(position_tolerance) {
   if (!(std::isfinite(speed) && speed >= 0.0)) throw ParameterError("speed", "a finite speed >= 0 m/s", speed);
   require_range("position_tolerance", position_tolerance, 0.0, 1e3, "m");
-  fingerprint_ = fnv1a(K_->data().data(), K_->data().size() * sizeof(double));
+  N_ = static_cast<int>(C_.wheel_offsets.size());
+  std::vector<int> pair;
+  const std::vector<double> offsets = pair_offsets(C_.wheel_offsets, pair);
+  if (C_.kernels.empty() || C_.pair.size() != pair.size())
+    throw NumericalError("track unit: expected one kernel per contact offset and an N x N pair table");
+  const MovingKernel& k0 = *C_.kernels.front();
+  for (int i = 0; i < N_; ++i)
+    for (int j = 0; j < N_; ++j) {
+      const int q = C_.pair[i * N_ + j];
+      if (q < 0 || q >= static_cast<int>(C_.kernels.size()) || !C_.kernels[q])
+        throw NumericalError("track unit: bad kernel index in the pair table");
+      const MovingKernel& k = *C_.kernels[q];
+      if (std::abs(k.offset() - (i == j ? 0.0 : C_.wheel_offsets[i] - C_.wheel_offsets[j])) > 1e-9)
+        throw NumericalError("track unit: the kernel of contacts " + std::to_string(i + 1) + " <- " + std::to_string(j + 1) +
+                             " is for offset " + num(k.offset()) + " m");
+      if (k.dt() != k0.dt() || k.lags() != k0.lags() || k.cell_length() != k0.cell_length() || k.phases() != k0.phases())
+        throw NumericalError("track unit: the kernels differ in time step, length or cell");
+    }
+  off_ = C_.wheel_offsets;
+  dt_ = k0.dt();
+  n_ = k0.lags();
+  fingerprint_ = 1469598103934665603ull;
+  for (const auto& k : C_.kernels) {
+    fingerprint_ = fnv1a(k->data().data(), k->data().size() * sizeof(double), fingerprint_);
+    const double xi = k->offset();
+    fingerprint_ = fnv1a(&xi, sizeof xi, fingerprint_);
+  }
+  fingerprint_ = fnv1a(C_.pair.data(), C_.pair.size() * sizeof(int), fingerprint_);
+  fingerprint_ = fnv1a(off_.data(), off_.size() * sizeof(double), fingerprint_);
   fingerprint_ = fnv1a(&v_, sizeof v_, fingerprint_);
   fingerprint_ = fnv1a(&dt_, sizeof dt_, fingerprint_);
-  ring_.assign(2 * static_cast<std::size_t>(n_), 0.0);
+  F_.assign(N_, 0.0);
+  dF_.assign(N_, 0.0);
+  ring_.assign(static_cast<std::size_t>(N_) * 2 * n_, 0.0);
+  if (N_ > 1) {
+    ringf_.assign(ring_.size(), 0.0f);
+    kf_.resize(C_.kernels.size());
+    for (int i = 0; i < N_; ++i)
+      for (int j = 0; j < N_; ++j) {
+        const int q = C_.pair[i * N_ + j];
+        if (i != j && kf_[q].empty()) kf_[q].assign(C_.kernels[q]->data().begin(), C_.kernels[q]->data().end());
+      }
+  }
   start(0.0);
 }
 
-void TrackUnit::start(double t0, double preload) {
+void TrackUnit::fill_float_rings() {
+  if (N_ > 1) std::copy(ring_.begin(), ring_.end(), ringf_.begin());
+}
+
+double TrackUnit::pair_convolve(KernelOutput o, int i, int j, const MovingKernel::Phase& ph, int first, int n) const {
+  const int q = C_.pair[i * N_ + j];
+  if (i == j) return C_.kernels[q]->convolve_from(o, ph, first, history(j), n);
+  return C_.kernels[q]->convolve_from(o, ph, first, history_f(j), n, kf_[q].data());
+}
+
+void TrackUnit::check_contact(int i, const char* what) const {
+  if (i < 0 || i >= N_)
+    throw InputError(std::string(what) + ": expected a contact index in [0, " + std::to_string(N_ - 1) + "], got " + std::to_string(i));
+}
+
+void TrackUnit::start(double t0, double preload) { start(t0, std::vector<double>(N_, preload)); }
+
+void TrackUnit::start(double t0, const std::vector<double>& preload) {
   require_finite_input("start time", t0, "s");
-  require_finite_input("initial_force", preload, "N");
+  if (static_cast<int>(preload.size()) != N_)
+    throw InputError("initial_force: expected " + std::to_string(N_) + " values, got " + std::to_string(preload.size()));
+  bool any = false;
+  for (double p : preload) {
+    require_finite_input("initial_force", p, "N");
+    any = any || p != 0.0;
+  }
   t0_ = t_ = t0;
   k_next_ = 0;
   // A preload is a full history of that force (the kernel's memory is n_ lags).
-  committed_ = preload != 0.0 ? n_ : 0;
+  committed_ = any ? n_ : 0;
   head_ = 0;
-  dF_ = 0.0;
+  std::fill(dF_.begin(), dF_.end(), 0.0);
   dx_ = 0.0;
   dx_given_ = false;
   x_last_ = x_;
-  std::fill(ring_.begin(), ring_.end(), preload);
+  for (int j = 0; j < N_; ++j)
+    std::fill(ring_.begin() + static_cast<std::ptrdiff_t>(j) * 2 * n_, ring_.begin() + static_cast<std::ptrdiff_t>(j + 1) * 2 * n_,
+              preload[j]);
+  fill_float_rings();
 }
 
-void TrackUnit::set_force(double F) {
-  require_finite_input("contact_force", F, "N");
-  F_ = F;
+void TrackUnit::set_force(int contact, double F) {
+  check_contact(contact, "contact_force");
+  require_finite_input(N_ == 1 ? "contact_force" : ("contact_force[" + std::to_string(contact + 1) + "]").c_str(), F, "N");
+  F_[contact] = F;
 }
 
 void TrackUnit::set_position(double x) {
@@ -113,9 +222,10 @@ void TrackUnit::set_position(double x) {
   x_ = x;
 }
 
-void TrackUnit::set_force_derivative(double dF) {
+void TrackUnit::set_force_derivative(int contact, double dF) {
+  check_contact(contact, "der(contact_force)");
   require_finite_input("der(contact_force)", dF, "N/s");
-  dF_ = dF;
+  dF_[contact] = dF;
 }
 
 void TrackUnit::set_position_derivative(double dx) {
@@ -130,10 +240,18 @@ void TrackUnit::set_position_tolerance(double tol) {
   tol_ = tol;
 }
 
-void TrackUnit::push(double F) {
+void TrackUnit::push_all(double tau) {
   head_ = head_ == 0 ? n_ - 1 : head_ - 1;
-  ring_[head_] = F;
-  ring_[head_ + n_] = F;
+  for (int j = 0; j < N_; ++j) {
+    double* r = ring_.data() + static_cast<std::size_t>(j) * 2 * n_;
+    const double F = F_[j] + dF_[j] * tau;
+    r[head_] = F;
+    r[head_ + n_] = F;
+    if (N_ > 1) {
+      float* rf = ringf_.data() + static_cast<std::size_t>(j) * 2 * n_;
+      rf[head_] = rf[head_ + n_] = static_cast<float>(F);
+    }
+  }
   if (committed_ < n_) ++committed_;
 }
 
@@ -150,79 +268,109 @@ void TrackUnit::step(double current_time, double h) {
     const double tk = grid_time(k_next_);
     if (tk >= t_end - tolerance_time()) break;
     const double tau = tk - t_;
-    push(F_ + dF_ * tau);
+    push_all(tau);
     x_last_ = x_ + xdot * tau;
     ++k_next_;
   }
   // The inputs at the new time, extrapolated; the derivatives apply to one step only.
-  F_ += dF_ * h;
+  for (int j = 0; j < N_; ++j) {
+    F_[j] += dF_[j] * h;
+    dF_[j] = 0.0;
+  }
   x_ += xdot * h;
-  dF_ = 0.0;
   dx_ = 0.0;
   dx_given_ = false;
   const double on_grid = grid_time(k_next_);
   t_ = std::abs(t_end - on_grid) <= tolerance_time() ? on_grid : t_end;
 }
 
-void TrackUnit::open_sample(double& alpha, double& Fo, double& xo) const {
+void TrackUnit::open_sample(double& alpha, double& tau, double& xo) const {
   const double tk = grid_time(k_next_);
-  const double tau = tk - t_;  // >= 0 up to rounding
+  tau = tk - t_;  // >= 0 up to rounding
   if (committed_ == 0 || tau <= tolerance_time()) {
     alpha = 1.0;
-    Fo = F_;
+    tau = 0.0;
     xo = x_;
     return;
   }
   alpha = 1.0 - tau / dt_;
-  Fo = F_ + dF_ * tau;
   xo = x_ + (dx_given_ ? dx_ : v_) * tau;
 }
 
-double TrackUnit::open_value(KernelOutput o, double Fo, double xo) const {
-  const MovingKernel::Phase ph = K_->phase(xo);
-  const double* hist = ring_.data() + head_;
-  // c_0 Fo + sum_{i >= 1} c_i F_(k-i): the history shifted by one lag.
-  double past = 0.0;
-  if (committed_ > 0) {
-    past = K_->convolve_from(o, ph, 1, hist, static_cast<int>(std::min<std::int64_t>(committed_, n_ - 1)));
+double TrackUnit::open_value(KernelOutput o, int i, double tau, double xo) const {
+  // sum_j c_0^ij F_j(open) + sum_{l >= 1} c_l^ij F_j(k - l): the histories shifted by one lag.
+  const int past = static_cast<int>(std::min<std::int64_t>(committed_, n_ - 1));
+  double y = 0.0;
+  for (int j = 0; j < N_; ++j) {
+    const MovingKernel& K = kernel(i, j);
+    const MovingKernel::Phase ph = K.phase(xo + off_[j]);
+    y += K.feedthrough(o, ph) * (F_[j] + dF_[j] * tau);
+    if (past > 0) y += pair_convolve(o, i, j, ph, 1, past);
   }
-  return K_->feedthrough(o, ph) * Fo + past;
-}
-
-double TrackUnit::committed_value(KernelOutput o) const {
-  const MovingKernel::Phase ph = K_->phase(x_last_);
-  return K_->convolve_from(o, ph, 0, ring_.data() + head_, static_cast<int>(committed_));
-}
-
-double TrackUnit::value(KernelOutput o, double x_shift) const {
-  double alpha, Fo, xo;
-  open_sample(alpha, Fo, xo);
-  const double open = open_value(o, Fo, xo + x_shift);
-  if (alpha >= 1.0) return open;
-  return alpha * open + (1.0 - alpha) * committed_value(o);
-}
-
-double TrackUnit::position_derivative(KernelOutput o) const {
-  const double h = 0.25 * K_->cell_length() / K_->phases();
-  return (value(o, h) - value(o, -h)) / (2.0 * h);
-}
-
-double TrackUnit::phase() const { return locate(x_, K_->cell_length()).s; }
-
-UnitOutputs TrackUnit::outputs() const {
-  UnitOutputs y;
-  y.rail_displacement = value(KernelOutput::RailDisplacement, 0.0);
-  y.rail_velocity = value(KernelOutput::RailVelocity, 0.0);
-  y.slab_displacement = value(KernelOutput::SlabDisplacement, 0.0);
-  y.pad_force = value(KernelOutput::PadForce, 0.0);
-  y.phase = locate(x_, K_->cell_length()).s;
   return y;
 }
 
-double TrackUnit::feedthrough(KernelOutput o) const {
-  double alpha, Fo, xo;
-  open_sample(alpha, Fo, xo);
-  return alpha * K_->feedthrough(o, K_->phase(xo));
+double TrackUnit::committed_value(KernelOutput o, int i) const {
+  double y = 0.0;
+  for (int j = 0; j < N_; ++j) {
+    const MovingKernel& K = kernel(i, j);
+    y += pair_convolve(o, i, j, K.phase(x_last_ + off_[j]), 0, static_cast<int>(committed_));
+  }
+  return y;
+}
+
+double TrackUnit::value(KernelOutput o, int i, double x_shift) const {
+  if (i < 0 || i >= N_) throw InputError("output: expected a contact index in [0, " + std::to_string(N_ - 1) + "], got " + std::to_string(i));
+  double alpha, tau, xo;
+  open_sample(alpha, tau, xo);
+  const double open = open_value(o, i, tau, xo + x_shift);
+  if (alpha >= 1.0) return open;
+  return alpha * open + (1.0 - alpha) * committed_value(o, i);
+}
+
+double TrackUnit::position_derivative(KernelOutput o, int i) const {
+  const double h = 0.25 * C_.kernels.front()->cell_length() / C_.kernels.front()->phases();
+  return (value(o, i, h) - value(o, i, -h)) / (2.0 * h);
+}
+
+double TrackUnit::phase() const { return locate(x_, C_.kernels.front()->cell_length()).s; }
+
+UnitOutputs TrackUnit::outputs(int i) const {
+  if (i < 0 || i >= N_) throw InputError("outputs: expected a contact index in [0, " + std::to_string(N_ - 1) + "], got " + std::to_string(i));
+  // All four outputs with one phase look-up per source (what value() does output by output).
+  double alpha, tau, xo;
+  open_sample(alpha, tau, xo);
+  const int past = static_cast<int>(std::min<std::int64_t>(committed_, n_ - 1));
+  double y[kKernelOutputs] = {0.0, 0.0, 0.0, 0.0};
+  for (int j = 0; j < N_; ++j) {
+    const MovingKernel& K = kernel(i, j);
+    const MovingKernel::Phase ph = K.phase(xo + off_[j]);
+    const double Fj = F_[j] + dF_[j] * tau;
+    MovingKernel::Phase pc;
+    if (alpha < 1.0) pc = K.phase(x_last_ + off_[j]);
+    for (int o = 0; o < kKernelOutputs; ++o) {
+      const auto ko = static_cast<KernelOutput>(o);
+      double open = K.feedthrough(ko, ph) * Fj;
+      if (past > 0) open += pair_convolve(ko, i, j, ph, 1, past);
+      y[o] += alpha >= 1.0 ? open : alpha * open + (1.0 - alpha) * pair_convolve(ko, i, j, pc, 0, static_cast<int>(committed_));
+    }
+  }
+  UnitOutputs u;
+  u.rail_displacement = y[0];
+  u.rail_velocity = y[1];
+  u.slab_displacement = y[2];
+  u.pad_force = y[3];
+  u.phase = locate(x_ + off_[i], C_.kernels.front()->cell_length()).s;
+  return u;
+}
+
+double TrackUnit::feedthrough(KernelOutput o, int i, int j) const {
+  check_contact(i, "feedthrough");
+  check_contact(j, "feedthrough");
+  double alpha, tau, xo;
+  open_sample(alpha, tau, xo);
+  const MovingKernel& K = kernel(i, j);
+  return alpha * K.feedthrough(o, K.phase(xo + off_[j]));
 }
 
 std::vector<std::uint8_t> TrackUnit::serialize() const {
@@ -233,24 +381,29 @@ std::vector<std::uint8_t> TrackUnit::serialize() const {
 
 void TrackUnit::serialize(std::vector<std::uint8_t>& b) const {
   b.assign(kMagic, kMagic + 8);
-  b.reserve(128 + sizeof(double) * n_);
+  b.reserve(128 + 16 * N_ + sizeof(double) * n_ * N_);
   put(b, kStateVersion);
   put(b, fingerprint_);
   put(b, static_cast<std::int32_t>(n_));
+  put(b, static_cast<std::int32_t>(N_));
   put(b, t0_);
   put(b, t_);
   put(b, k_next_);
-  put(b, F_);
-  put(b, dF_);
+  for (int j = 0; j < N_; ++j) {
+    put(b, F_[j]);
+    put(b, dF_[j]);
+  }
   put(b, x_);
   put(b, dx_);
   put(b, static_cast<std::uint8_t>(dx_given_));
   put(b, x_last_);
   put(b, tol_);
   put(b, committed_);
-  // The history newest first (no buffer offsets): ring_[head_ .. head_ + n_) is contiguous.
-  const auto* hist = reinterpret_cast<const std::uint8_t*>(ring_.data() + head_);
-  b.insert(b.end(), hist, hist + sizeof(double) * static_cast<std::size_t>(n_));
+  // The histories newest first (no buffer offsets): each is contiguous in its mirrored buffer.
+  for (int j = 0; j < N_; ++j) {
+    const auto* hist = reinterpret_cast<const std::uint8_t*>(history(j));
+    b.insert(b.end(), hist, hist + sizeof(double) * static_cast<std::size_t>(n_));
+  }
   const std::uint64_t sum = word_sum(b.data(), b.size());
   put(b, sum);
 }
@@ -270,15 +423,22 @@ void TrackUnit::restore(const std::vector<std::uint8_t>& b) {
     throw InputError("FMU state: it belongs to a unit with other parameters (kernel fingerprint differs)");
   const auto n = get<std::int32_t>(b, at);
   if (n != n_) throw InputError("FMU state: expected " + std::to_string(n_) + " history samples, got " + std::to_string(n));
+  const auto nc = get<std::int32_t>(b, at);
+  if (nc != N_) throw InputError("FMU state: expected " + std::to_string(N_) + " contacts, got " + std::to_string(nc));
   const double t0 = get<double>(b, at), t = get<double>(b, at);
   const auto k_next = get<std::int64_t>(b, at);
-  const double F = get<double>(b, at), dF = get<double>(b, at), x = get<double>(b, at), dx = get<double>(b, at);
+  std::vector<double> F(N_), dF(N_);
+  for (int j = 0; j < N_; ++j) {
+    F[j] = get<double>(b, at);
+    dF[j] = get<double>(b, at);
+  }
+  const double x = get<double>(b, at), dx = get<double>(b, at);
   const bool dx_given = get<std::uint8_t>(b, at) != 0;
   const double x_last = get<double>(b, at), tol = get<double>(b, at);
   const auto committed = get<std::int64_t>(b, at);
   const std::size_t hist_bytes = sizeof(double) * static_cast<std::size_t>(n_);
-  if (at + hist_bytes + sizeof stored_sum != b.size())
-    throw InputError("FMU state: expected " + std::to_string(at + hist_bytes + sizeof stored_sum) + " bytes, got " +
+  if (at + N_ * hist_bytes + sizeof stored_sum != b.size())
+    throw InputError("FMU state: expected " + std::to_string(at + N_ * hist_bytes + sizeof stored_sum) + " bytes, got " +
                      std::to_string(b.size()));
   if (committed < 0 || committed > n_ || k_next < 0)
     throw InputError("FMU state: inconsistent history counters");
@@ -286,8 +446,8 @@ void TrackUnit::restore(const std::vector<std::uint8_t>& b) {
   t0_ = t0;
   t_ = t;
   k_next_ = k_next;
-  F_ = F;
-  dF_ = dF;
+  F_ = std::move(F);
+  dF_ = std::move(dF);
   x_ = x;
   dx_ = dx;
   dx_given_ = dx_given;
@@ -295,8 +455,12 @@ void TrackUnit::restore(const std::vector<std::uint8_t>& b) {
   tol_ = tol;
   committed_ = committed;
   head_ = 0;
-  std::memcpy(ring_.data(), b.data() + at, hist_bytes);
-  std::memcpy(ring_.data() + n_, b.data() + at, hist_bytes);
+  for (int j = 0; j < N_; ++j) {
+    double* r = ring_.data() + static_cast<std::size_t>(j) * 2 * n_;
+    std::memcpy(r, b.data() + at + j * hist_bytes, hist_bytes);
+    std::memcpy(r + n_, b.data() + at + j * hist_bytes, hist_bytes);
+  }
+  fill_float_rings();
 }
 
 }  // namespace slabtrack

@@ -89,12 +89,13 @@ struct Instance {
   std::set<std::string> enabled;  // categories enabled by fmi2SetDebugLogging
   unsigned state = kInstantiated;
   std::string resources;  // resource directory ("" if none)
+  const fmu::VariableTable* table = &fmu::variable_table(1);  // this FMU's variables (by its GUID)
 
   std::vector<double> start;   // start values (the table's, overridden by resources/start_values.txt)
   std::vector<double> values;  // current values of all variables
   double t_start = 0.0;
 
-  std::shared_ptr<const st::MovingKernel> kernel;
+  std::vector<std::shared_ptr<const st::MovingKernel>> kernels;  // per distinct contact offset
   std::string kernel_key;
   std::unique_ptr<st::TrackUnit> unit;
 
@@ -114,9 +115,11 @@ struct Instance {
   fmi2Status refuse(const std::string& msg) { return error(msg); }
 };
 
-double get_value(const Instance& in, std::uint32_t vr, fmu::Type t) { return in.values[fmu::find_variable(vr, t)]; }
+double get_value(const Instance& in, std::uint32_t vr, fmu::Type t) { return in.values[in.table->find(vr, t)]; }
 
-double param(const Instance& in, const char* name) { return in.values[fmu::find_variable(name)]; }
+double param(const Instance& in, const char* name) { return in.values[in.table->find(name)]; }
+
+int wheels(const Instance& in) { return in.table->wheels; }
 
 bool check(Instance* in, const char* fn, unsigned allowed) {
   if (!(in->state & allowed)) {
@@ -199,42 +202,62 @@ void build_unit(Instance& in) {
   const double v = param(in, "speed");
   const st::KernelOptions opt = kernel_options(in);
   st::validate(opt);
-  const std::string key = st::kernel_key(tp, v, opt);
-  if (!in.kernel || key != in.kernel_key) {
+  const int N = wheels(in);
+  std::vector<double> wheel_offsets(N, 0.0), preload(N);
+  for (int i = 1; i < N; ++i) wheel_offsets[i] = get_value(in, fmu::contact_vr(fmu::ContactVar::WheelOffset, i), fmu::Type::Real);
+  for (int i = 0; i < N; ++i) preload[i] = get_value(in, fmu::contact_vr(fmu::ContactVar::InitialForce, i), fmu::Type::Real);
+  st::ContactKernels contacts;
+  contacts.wheel_offsets = wheel_offsets;
+  const std::vector<double> offsets = st::pair_offsets(wheel_offsets, contacts.pair);
+  std::string key;
+  for (double xi : offsets) key += st::kernel_key(tp, v, opt, xi);
+  if (in.kernels.empty() || key != in.kernel_key) {
     const bool use_cache = param(in, "kernel_cache") != 0.0;
     const std::string dir = use_cache ? cache_dir() : "";
-    std::shared_ptr<const st::MovingKernel> k;
-    if (!dir.empty()) {
-      const auto t0 = std::chrono::steady_clock::now();
-      k = st::load_kernel(dir, key);
-      if (k)
-        in.log(fmi2OK, "logKernel",
-               fmt("kernel loaded from %s in %.3f s", st::kernel_file(dir, key).c_str(),
-                   std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()));
+    std::vector<std::shared_ptr<const st::MovingKernel>> ks(offsets.size());
+    std::vector<double> missing;
+    for (std::size_t q = 0; q < offsets.size(); ++q) {
+      if (!dir.empty()) {
+        const std::string kq = st::kernel_key(tp, v, opt, offsets[q]);
+        const auto t0 = std::chrono::steady_clock::now();
+        ks[q] = st::load_kernel(dir, kq);
+        if (ks[q])
+          in.log(fmi2OK, "logKernel",
+                 fmt("kernel (offset %g m) loaded from %s in %.3f s", offsets[q], st::kernel_file(dir, kq).c_str(),
+                     std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()));
+      }
+      if (!ks[q]) missing.push_back(offsets[q]);
     }
-    if (!k) {
+    if (!missing.empty()) {
       const st::TrackModel model(tp);
       if (!(v < model.critical_speed()))
         throw st::ParameterError("speed", "a speed below the critical speed " + std::to_string(model.critical_speed()) + " m/s", v);
       const auto t0 = std::chrono::steady_clock::now();
-      k = std::make_shared<const st::MovingKernel>(model, v, opt);
+      const auto built = st::MovingKernel::build(model, v, opt, missing);
       const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       in.log(fmi2OK, "logKernel",
-             fmt("kernel built in %.2f s: %d phases x %d lags of %g s, speed %g m/s, %d carriers solved", secs, k->phases(),
-                 k->lags(), k->dt(), v, k->carriers_solved()));
-      if (!dir.empty()) {
-        if (st::save_kernel(dir, key, *k)) in.log(fmi2OK, "logKernel", "kernel cached as " + st::kernel_file(dir, key));
-        else in.log(fmi2Warning, "logStatusWarning", "could not write the kernel cache in " + dir);
+             fmt("%zu kernel(s) built in %.2f s: %d phases x %d lags of %g s, speed %g m/s, %d carriers solved", built.size(), secs,
+                 built[0]->phases(), built[0]->lags(), built[0]->dt(), v, built[0]->carriers_solved()));
+      std::size_t next = 0;
+      for (std::size_t q = 0; q < offsets.size(); ++q) {
+        if (ks[q]) continue;
+        ks[q] = built[next++];
+        if (!dir.empty()) {
+          const std::string kq = st::kernel_key(tp, v, opt, offsets[q]);
+          if (st::save_kernel(dir, kq, *ks[q])) in.log(fmi2OK, "logKernel", "kernel cached as " + st::kernel_file(dir, kq));
+          else in.log(fmi2Warning, "logStatusWarning", "could not write the kernel cache in " + dir);
+        }
       }
     }
-    in.kernel = k;
+    in.kernels = ks;
     in.kernel_key = key;
   }
-  auto unit = std::make_unique<st::TrackUnit>(in.kernel, v, param(in, "position_tolerance"));
-  unit->set_force(get_value(in, fmu::vr::contact_force, fmu::Type::Real));
+  contacts.kernels = in.kernels;
+  auto unit = std::make_unique<st::TrackUnit>(std::move(contacts), v, param(in, "position_tolerance"));
+  for (int i = 0; i < N; ++i) unit->set_force(i, get_value(in, fmu::contact_vr(fmu::ContactVar::Force, i), fmu::Type::Real));
   unit->set_position(get_value(in, fmu::vr::contact_position, fmu::Type::Real));
-  unit->start(in.t_start, param(in, "initial_force"));
-  in.values[fmu::find_variable(fmu::vr::cell_length, fmu::Type::Real)] = tp.cell_length;
+  unit->start(in.t_start, preload);
+  in.values[in.table->find(fmu::vr::cell_length, fmu::Type::Real)] = tp.cell_length;
   in.unit = std::move(unit);
 }
 
@@ -309,8 +332,8 @@ bool read_start_values(Instance& in, std::string& problem) {
       return false;
     }
     const std::string name = trim(line.substr(0, eq)), text = trim(line.substr(eq + 1));
-    const int i = fmu::find_variable(name);
-    if (i < 0 || fmu::variables()[i].causality != fmu::Causality::Parameter) {
+    const int i = in.table->find(name);
+    if (i < 0 || in.table->vars[i].causality != fmu::Causality::Parameter) {
       problem = fmt("start_values.txt line %d: expected the name of a parameter, got \"%s\"", n, name.c_str());
       return false;
     }
@@ -332,9 +355,9 @@ std::string range_text(const fmu::Variable& v) {
 }
 
 fmi2Status set_value(Instance* in, const char* fn, fmu::Type type, fmi2ValueReference r, double x) {
-  const int i = fmu::find_variable(r, type);
+  const int i = in->table->find(r, type);
   if (i < 0) return in->error(fmt("%s: no variable of this type has value reference %u", fn, r));
-  const fmu::Variable& v = fmu::variables()[i];
+  const fmu::Variable& v = in->table->vars[i];
   if (v.causality == fmu::Causality::Output || v.causality == fmu::Causality::CalculatedParameter)
     return in->error(fmt("%s: %s is an %s and cannot be set", fn, v.name,
                          v.causality == fmu::Causality::Output ? "output" : "calculated parameter"));
@@ -345,8 +368,11 @@ fmi2Status set_value(Instance* in, const char* fn, fmu::Type type, fmi2ValueRefe
   if (!std::isfinite(x)) return in->error(fmt("%s: %s: expected a finite value, got %g", fn, v.name, x));
   if ((std::isfinite(v.min) && x < v.min) || (std::isfinite(v.max) && x > v.max))
     return in->error(fmt("%s: %s: expected a value in %s %s, got %.17g", fn, v.name, range_text(v).c_str(), v.unit, x));
+  fmu::ContactVar kind;
+  int contact;
+  const bool force = fmu::decode_contact_vr(r, kind, contact) && kind == fmu::ContactVar::Force;
   if (in->unit) {
-    if (r == fmu::vr::contact_force) in->unit->set_force(x);
+    if (force) in->unit->set_force(contact, x);
     else if (r == fmu::vr::contact_position) in->unit->set_position(x);
     else if (running && std::string(v.name) == "position_tolerance") in->unit->set_position_tolerance(x);
     else if (!running && v.causality == fmu::Causality::Parameter && x != in->values[i])
@@ -362,16 +388,25 @@ bool ensure_unit(Instance* in) {
   return true;
 }
 
+// The kernel output a per-contact output variable reports, and its contact; false if r is none.
+bool kernel_output(fmi2ValueReference r, st::KernelOutput& o, int& contact) {
+  fmu::ContactVar kind;
+  if (!fmu::decode_contact_vr(r, kind, contact)) return false;
+  switch (kind) {
+    case fmu::ContactVar::RailDisplacement: o = st::KernelOutput::RailDisplacement; return true;
+    case fmu::ContactVar::RailVelocity: o = st::KernelOutput::RailVelocity; return true;
+    case fmu::ContactVar::SlabDisplacement: o = st::KernelOutput::SlabDisplacement; return true;
+    case fmu::ContactVar::PadForce: o = st::KernelOutput::PadForce; return true;
+    default: return false;
+  }
+}
+
 // One output at the current time; only the outputs asked for are computed.
 double output_value(const st::TrackUnit& u, fmi2ValueReference r) {
-  switch (r) {
-    case fmu::vr::rail_displacement: return u.output(st::KernelOutput::RailDisplacement);
-    case fmu::vr::rail_velocity: return u.output(st::KernelOutput::RailVelocity);
-    case fmu::vr::slab_displacement: return u.output(st::KernelOutput::SlabDisplacement);
-    case fmu::vr::pad_force: return u.output(st::KernelOutput::PadForce);
-    case fmu::vr::phase: return u.phase();
-  }
-  return 0.0;
+  if (r == fmu::vr::phase) return u.phase();
+  st::KernelOutput o;
+  int contact;
+  return kernel_output(r, o, contact) ? u.output(o, contact) : 0.0;
 }
 
 template <class Out>
@@ -379,9 +414,9 @@ fmi2Status get_values(Instance* in, const char* fn, fmu::Type type, const fmi2Va
                       double (*convert)(double)) {
   if (nvr > 0 && (!vr || !value)) return in->error(fmt("%s: expected value reference and value arrays, got a null pointer", fn));
   for (size_t k = 0; k < nvr; ++k) {
-    const int i = fmu::find_variable(vr[k], type);
+    const int i = in->table->find(vr[k], type);
     if (i < 0) return in->error(fmt("%s: no variable of this type has value reference %u", fn, vr[k]));
-    const fmu::Variable& v = fmu::variables()[i];
+    const fmu::Variable& v = in->table->vars[i];
     double x = in->values[i];
     if (v.causality == fmu::Causality::Output) {
       if (in->state & kInstantiated)
@@ -469,8 +504,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     say("fmi2Instantiate: expected fmuType fmi2CoSimulation (this FMU has no Model Exchange interface)");
     return nullptr;
   }
-  if (!fmuGUID || std::strcmp(fmuGUID, fmu::kGuid) != 0) {
-    say(fmt("fmi2Instantiate: expected GUID %s, got %s", fmu::kGuid, fmuGUID ? fmuGUID : "(null)"));
+  const int n_wheels = fmu::wheels_from_guid(fmuGUID);
+  if (n_wheels == 0) {
+    say(fmt("fmi2Instantiate: expected GUID %s (one contact; the last two hex digits count the contacts), got %s", fmu::kGuid,
+            fmuGUID ? fmuGUID : "(null)"));
     return nullptr;
   }
   Instance* in = nullptr;
@@ -480,7 +517,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     in->cb = *functions;
     in->logging_on = loggingOn != fmi2False;
     in->resources = uri_to_path(fmuResourceLocation);
-    const auto& vars = fmu::variables();
+    in->table = &fmu::variable_table(n_wheels);
+    const auto& vars = in->table->vars;
     in->start.resize(vars.size());
     for (std::size_t i = 0; i < vars.size(); ++i) in->start[i] = vars[i].start;
     std::string problem;
@@ -762,28 +800,30 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
     return in->error("fmi2GetDirectionalDerivative: expected reference and value arrays, got a null pointer");
   return guarded(in, "fmi2GetDirectionalDerivative", [&]() {
     ensure_unit(in);
-    for (size_t k = 0; k < nKnown; ++k)
-      if (vKnown_ref[k] != fmu::vr::contact_force && vKnown_ref[k] != fmu::vr::contact_position)
-        return in->error(fmt("fmi2GetDirectionalDerivative: expected the inputs contact_force (1) or contact_position (2) as knowns, "
+    // The knowns: the contact forces (j) and the position (-1).
+    std::vector<int> known(nKnown);
+    for (size_t k = 0; k < nKnown; ++k) {
+      fmu::ContactVar kind;
+      int j;
+      if (vKnown_ref[k] == fmu::vr::contact_position) known[k] = -1;
+      else if (fmu::decode_contact_vr(vKnown_ref[k], kind, j) && kind == fmu::ContactVar::Force && j < wheels(*in)) known[k] = j;
+      else
+        return in->error(fmt("fmi2GetDirectionalDerivative: expected the inputs (the contact forces or contact_position) as knowns, "
                              "got value reference %u", vKnown_ref[k]));
+    }
     for (size_t u = 0; u < nUnknown; ++u) {
       const fmi2ValueReference r = vUnknown_ref[u];
-      st::KernelOutput o;
-      switch (r) {
-        case fmu::vr::rail_displacement: o = st::KernelOutput::RailDisplacement; break;
-        case fmu::vr::rail_velocity: o = st::KernelOutput::RailVelocity; break;
-        case fmu::vr::slab_displacement: o = st::KernelOutput::SlabDisplacement; break;
-        case fmu::vr::pad_force: o = st::KernelOutput::PadForce; break;
-        case fmu::vr::phase: o = st::KernelOutput::RailDisplacement; break;
-        default:
-          return in->error(fmt("fmi2GetDirectionalDerivative: expected an output (10..14) as unknown, got value reference %u", r));
-      }
+      st::KernelOutput o = st::KernelOutput::RailDisplacement;
+      int i = 0;
+      const bool is_phase = r == fmu::vr::phase;
+      if (!is_phase && !(kernel_output(r, o, i) && i < wheels(*in)))
+        return in->error(fmt("fmi2GetDirectionalDerivative: expected an output as unknown, got value reference %u", r));
       double d = 0.0;
       for (size_t k = 0; k < nKnown; ++k) {
-        if (vKnown_ref[k] == fmu::vr::contact_force) {
-          if (r != fmu::vr::phase) d += in->unit->feedthrough(o) * dvKnown[k];
+        if (known[k] >= 0) {
+          if (!is_phase) d += in->unit->feedthrough(o, i, known[k]) * dvKnown[k];
         } else {
-          d += (r == fmu::vr::phase ? 1.0 : in->unit->position_derivative(o)) * dvKnown[k];
+          d += (is_phase ? 1.0 : in->unit->position_derivative(o, i)) * dvKnown[k];
         }
       }
       dvUnknown[u] = d;
@@ -805,10 +845,13 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
       if (order[k] != 1)
         return in->error(fmt("fmi2SetRealInputDerivatives: expected derivative order 1 (the inputs are interpolated linearly), got %d",
                              order[k]));
-      if (vr[k] == fmu::vr::contact_force) in->unit->set_force_derivative(value[k]);
+      fmu::ContactVar kind;
+      int j;
+      if (fmu::decode_contact_vr(vr[k], kind, j) && kind == fmu::ContactVar::Force && j < wheels(*in))
+        in->unit->set_force_derivative(j, value[k]);
       else if (vr[k] == fmu::vr::contact_position) in->unit->set_position_derivative(value[k]);
       else
-        return in->error(fmt("fmi2SetRealInputDerivatives: expected an input (contact_force 1, contact_position 2), got value reference %u",
+        return in->error(fmt("fmi2SetRealInputDerivatives: expected an input (a contact force or contact_position), got value reference %u",
                              vr[k]));
     }
     return fmi2OK;
@@ -893,6 +936,27 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
   if (!in) return fmi2Error;
   (void)value;
   return in->error(fmt("fmi2GetStringStatus: no string status is provided (kind %d)", static_cast<int>(s)));
+}
+
+// ------------------------------------------------------------------ not FMI: the description
+// The <ModelVariables> and <ModelStructure> elements and the GUID of this model with `wheels`
+// contacts, as "GUID\nMODEL_VARIABLES\nMODEL_STRUCTURE": `slabtrack fmu --wheels` splices them into
+// modelDescription.xml, so the XML of a multi-contact FMU comes from the binary that serves it.
+// Writes at most capacity bytes (NUL-terminated) and returns the length needed without the NUL;
+// 0 for a bad count.
+__attribute__((visibility("default"))) size_t slabtrack_describe(int wheels, char* buffer, size_t capacity) {
+  if (wheels < 1 || wheels > fmu::kMaxWheels) return 0;
+  try {
+    const std::string text = fmu::guid(wheels) + "\n" + fmu::model_variables_xml(wheels) + "\n" + fmu::model_structure_xml(wheels);
+    if (buffer && capacity > 0) {
+      const size_t n = std::min(capacity - 1, text.size());
+      std::memcpy(buffer, text.data(), n);
+      buffer[n] = '\0';
+    }
+    return text.size();
+  } catch (...) {
+    return 0;
+  }
 }
 
 }  // extern "C"

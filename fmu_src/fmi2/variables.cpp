@@ -1,7 +1,12 @@
 #include "variables.hpp"
 
+#include <cctype>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <limits>
+#include <memory>
+#include <mutex>
 
 namespace slabtrack::fmu {
 
@@ -16,7 +21,9 @@ using C = Causality;
 using V = Variability;
 }  // namespace
 
-const std::vector<Variable>& variables() {
+namespace {
+// The single-contact variables; the per-contact ones are expanded by variable_table().
+const std::vector<Variable>& base_variables() {
   // Start values: the default track (shared/params/default_track.json) and the numerical defaults
   // of docs/fmu.md. Ranges: what the core accepts (it checks the rest when the kernel is built).
   static const std::vector<Variable> vars = {
@@ -36,6 +43,8 @@ const std::vector<Variable>& variables() {
        "contact position within the cell, in [0, cell_length)"},
       {vr::cell_length, "cell_length", T::Real, C::CalculatedParameter, V::Fixed, "m", "", 6.5, kNone, kNone,
        "track period: slab.length + slab.gap (separate slabs), fastener.per_slab * fastener.spacing otherwise"},
+      {vr::wheels, "wheels", T::Integer, C::CalculatedParameter, V::Fixed, "", "", 1, kNone, kNone,
+       "number of contacts on the rail (structural: fixed when the FMU is written, `slabtrack fmu --wheels`)"},
       // ---- the load
       {100, "speed", T::Real, C::Parameter, V::Fixed, "m/s", "", 83.33, 0.0, kInf,
        "contact speed the moving Green's function is built for (0: a standing load)"},
@@ -96,20 +105,133 @@ const std::vector<Variable>& variables() {
   return vars;
 }
 
-int find_variable(std::uint32_t ref, Type type) {
-  const auto& v = variables();
-  for (std::size_t i = 0; i < v.size(); ++i) {
-    const bool same = v[i].type == type || (type == Type::Integer && v[i].type == Type::Enumeration);
-    if (v[i].vr == ref && same) return static_cast<int>(i);
+constexpr double kMultiContactKernelLength = 0.2;  // [s]
+
+// Default offsets of contacts 2.. from contact 1 [m]: the wheels of a two-axle bogie, then the
+// next bogie of a 25 m car (bogie centres 17.5 m apart), repeated car by car.
+double default_offset(int i) {
+  const double in_car[4] = {0.0, 2.5, 17.5, 20.0};
+  return 25.0 * (i / 4) + in_car[i % 4];
+}
+
+std::unique_ptr<VariableTable> make_table(int wheels) {
+  auto t = std::make_unique<VariableTable>();
+  t->wheels = wheels;
+  auto keep = [&](std::string x) { t->text.push_back(std::move(x)); return t->text.back().c_str(); };
+  const bool many = wheels > 1;
+  for (const Variable& b : base_variables()) {
+    ContactVar kind;
+    int contact;
+    if (!decode_contact_vr(b.vr, kind, contact)) {
+      Variable v = b;
+      if (b.vr == vr::wheels) v.start = wheels;
+      // Several contacts: a longer memory by default. The response of a wheel 15-20 m away
+      // arrives late near 200-300 Hz; at 0.1 s the cross terms there are 1.5-3 % off, at 0.2 s
+      // within 3e-3 (docs/fmu.md, "Several contacts").
+      if (many && std::string(b.name) == "kernel_length") v.start = kMultiContactKernelLength;
+      if (many && b.vr == vr::contact_position) v.description = "position of contact 1 along the track (contact i is at contact_position + wheel_offset[i]; the cell starts with a slab at x = 0)";
+      if (many && b.vr == vr::phase) v.description = "position of contact 1 within the cell, in [0, cell_length)";
+      t->vars.push_back(v);
+      if (many && b.vr == vr::wheels)
+        for (int i = 1; i < wheels; ++i) {
+          Variable w{contact_vr(ContactVar::WheelOffset, i), keep("wheel_offset[" + std::to_string(i + 1) + "]"), T::Real,
+                     C::Parameter, V::Fixed, "m", "", default_offset(i), -1e4, 1e4,
+                     keep("position of contact " + std::to_string(i + 1) + " relative to contact 1 along the track (> 0: ahead)")};
+          t->vars.push_back(w);
+        }
+      continue;
+    }
+    for (int i = 0; i < wheels; ++i) {
+      Variable v = b;
+      v.vr = contact_vr(kind, i);
+      if (many) {
+        v.name = keep(std::string(b.name) + "[" + std::to_string(i + 1) + "]");
+        v.description = keep(std::string(b.description) + " (contact " + std::to_string(i + 1) + ")");
+      }
+      t->vars.push_back(v);
+    }
+  }
+  return t;
+}
+}  // namespace
+
+std::uint32_t contact_vr(ContactVar kind, int contact) {
+  if (contact == 0) {
+    switch (kind) {
+      case ContactVar::Force: return vr::contact_force;
+      case ContactVar::RailDisplacement: return vr::rail_displacement;
+      case ContactVar::RailVelocity: return vr::rail_velocity;
+      case ContactVar::SlabDisplacement: return vr::slab_displacement;
+      case ContactVar::PadForce: return vr::pad_force;
+      case ContactVar::InitialForce: return vr::initial_force;
+      case ContactVar::WheelOffset: return 0;  // contact 0 is the origin: no variable
+    }
+  }
+  return 1000u + 16u * static_cast<std::uint32_t>(contact) + static_cast<std::uint32_t>(kind);
+}
+
+bool decode_contact_vr(std::uint32_t r, ContactVar& kind, int& contact) {
+  contact = 0;
+  switch (r) {
+    case vr::contact_force: kind = ContactVar::Force; return true;
+    case vr::rail_displacement: kind = ContactVar::RailDisplacement; return true;
+    case vr::rail_velocity: kind = ContactVar::RailVelocity; return true;
+    case vr::slab_displacement: kind = ContactVar::SlabDisplacement; return true;
+    case vr::pad_force: kind = ContactVar::PadForce; return true;
+    case vr::initial_force: kind = ContactVar::InitialForce; return true;
+    default: break;
+  }
+  if (r < 1016u || r >= 1000u + 16u * kMaxWheels) return false;
+  const std::uint32_t k = (r - 1000u) % 16u;
+  if (k > static_cast<std::uint32_t>(ContactVar::WheelOffset)) return false;
+  contact = static_cast<int>((r - 1000u) / 16u);
+  kind = static_cast<ContactVar>(k);
+  return true;
+}
+
+const VariableTable& variable_table(int wheels) {
+  static std::mutex m;
+  static std::unique_ptr<VariableTable> tables[kMaxWheels + 1];
+  if (wheels < 1 || wheels > kMaxWheels) wheels = 1;
+  std::lock_guard<std::mutex> lock(m);
+  if (!tables[wheels]) tables[wheels] = make_table(wheels);
+  return *tables[wheels];
+}
+
+int VariableTable::find(std::uint32_t ref, Type type) const {
+  for (std::size_t i = 0; i < vars.size(); ++i) {
+    const bool same = vars[i].type == type || (type == Type::Integer && vars[i].type == Type::Enumeration);
+    if (vars[i].vr == ref && same) return static_cast<int>(i);
   }
   return -1;
 }
 
-int find_variable(const std::string& name) {
-  const auto& v = variables();
-  for (std::size_t i = 0; i < v.size(); ++i)
-    if (name == v[i].name) return static_cast<int>(i);
+int VariableTable::find(const std::string& name) const {
+  for (std::size_t i = 0; i < vars.size(); ++i)
+    if (name == vars[i].name) return static_cast<int>(i);
   return -1;
+}
+
+const std::vector<Variable>& variables() { return variable_table(1).vars; }
+int find_variable(std::uint32_t ref, Type type) { return variable_table(1).find(ref, type); }
+int find_variable(const std::string& name) { return variable_table(1).find(name); }
+
+std::string guid(int wheels) {
+  char tail[3];
+  std::snprintf(tail, sizeof tail, "%02x", wheels);
+  std::string g = kGuid;  // "{...2e01}"
+  g.replace(g.size() - 3, 2, tail);
+  return g;
+}
+
+int wheels_from_guid(const char* g) {
+  if (!g) return 0;
+  const std::string s(g), base(kGuid);
+  if (s.size() != base.size() || s.compare(0, base.size() - 3, base, 0, base.size() - 3) != 0 || s.back() != '}') return 0;
+  const std::string tail = s.substr(s.size() - 3, 2);
+  if (!std::isxdigit(static_cast<unsigned char>(tail[0])) || !std::isxdigit(static_cast<unsigned char>(tail[1]))) return 0;
+  const int n = static_cast<int>(std::strtol(tail.c_str(), nullptr, 16));
+  return n >= 1 && n <= kMaxWheels && guid(n) == s ? n : 0;
 }
 
 }  // namespace slabtrack::fmu

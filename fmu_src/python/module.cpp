@@ -121,7 +121,7 @@ class PyTrack {
   }
 
   nb::tuple moving_load(double speed, double freq, const InArray& positions, int n_harmonics, double db,
-                        double b_fine, int octaves, double growth, bool tail_correction) const {
+                        double b_fine, int octaves, double growth, bool tail_correction, double offset) const {
     const std::vector<double> ps = to_vector(positions);
     slabtrack::MovingOptions opt;
     opt.tail_correction = tail_correction;
@@ -132,8 +132,10 @@ class PyTrack {
     slabtrack::MovingResult r;
     {
       nb::gil_scoped_release release;
-      r = model_->moving(speed, freq, ps, n_harmonics, opt);
+      r = offset == 0.0 ? model_->moving(speed, freq, ps, n_harmonics, opt)
+                        : model_->moving_offsets(speed, freq, ps, {offset}, n_harmonics, opt).front();
     }
+    if (r.slab.size() == 0) r.slab = Eigen::VectorXcd::Constant(static_cast<Eigen::Index>(ps.size()), cd(NAN, NAN));
     auto rail = new_array<cd>({ps.size()}), slab = new_array<cd>({ps.size()}), pad = new_array<cd>({ps.size()}),
          seat = new_array<cd>({ps.size()});
     auto harm = new_array<cd>({static_cast<size_t>(r.harmonics.size())});
@@ -241,7 +243,9 @@ NB_MODULE(_core, m) {
           "Support (slab) displacement [m/N] at track positions x_resp for a unit force on the rail at x_load.")
       .def("moving_load", &PyTrack::moving_load, "speed"_a, "freq"_a, "positions"_a, "n_harmonics"_a, "db"_a = 0.0,
            "b_fine"_a = 0.0, "octaves"_a = 4, "octave_growth"_a = 2.0, "tail_correction"_a = true,
-           "(rail, slab, harmonics, pad): envelopes [m/N] at load positions in a cell, rail harmonics A_n, n=-H..H, nearest-fastener force [N/N].")
+           "offset"_a = 0.0,
+           "(rail, slab, harmonics, pad, seat): envelopes [m/N] at load positions in a cell (observed at load + offset), rail "
+           "harmonics A_n, n=-H..H, nearest-fastener force [N/N] and support displacement there; slab is NaN for offset != 0.")
       .def("moving_spectrum", &PyTrack::moving_spectrum, "speed"_a, "freq"_a, "n_harmonics"_a, "db"_a = 0.0,
            "b_fine"_a = 0.0, "octaves"_a = 4,
            "(b, weight, omega, U, S): fixed-frame content of rail (U) and support (S); u = (1/2pi) sum_j weight_j sum_n U[j,n] exp(i(k_n x + omega_j t)).")

@@ -140,6 +140,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="speed start value, m/s (default: load.speed of the track file)")
     p.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
                    help="any other parameter start value, e.g. --set internal_step=5e-5 (repeatable)")
+    p.add_argument("--wheels", metavar="X1,X2,...", default=None,
+                   help="contact offsets along the rail from the first contact, m, e.g. 0,2.5,17.5,20: one "
+                        "FMU with a force input and outputs per contact, coupled through the track "
+                        "(default: one contact)")
 
     p = sub.add_parser("simulate", help="co-simulate a vehicle on the track (casadi vehicle + track FMU)",
                        description="Co-simulate a vehicle rolling on the slab track: the vehicle model "
@@ -159,6 +163,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="communication step, s (default: the FMU's internal step, 1e-4)")
     p.add_argument("--coupling", choices=("implicit", "gauss-seidel", "jacobi"), default="implicit",
                    help="co-simulation coupling (default implicit)")
+    p.add_argument("--coupled-wheels", action="store_true",
+                   help="one multi-contact track FMU per rail, so that the wheels on a rail feel each other "
+                        "through it (default: one FMU per contact)")
     p.add_argument("--set", metavar="NAME=VALUE", action="append", default=[],
                    help="a track FMU parameter, e.g. --set internal_step=5e-5 (repeatable)")
     p.add_argument("--out", metavar="DIR", default=DEFAULT_OUT, help=f"output directory (default: ./{DEFAULT_OUT})")
@@ -277,7 +284,8 @@ def run_simulate(args) -> list:
     warnings.simplefilter("ignore")  # the warnings are in results.json and printed below
     table = simulate(vehicle=args.vehicle, track=args.track, speed=args.speed, roughness=args.roughness,
                      duration=args.duration, step=args.step, coupling=args.coupling, out=args.out,
-                     progress=not args.no_progress, fmu_settings=_settings(args.set))
+                     progress=not args.no_progress, fmu_settings=_settings(args.set),
+                     coupled_wheels=args.coupled_wheels)
     out = Path(args.out) if getattr(args, "out", None) else Path(DEFAULT_OUT)
     timing = table.attrs.get("timing_s", {})
     print(f"simulated {args.duration:g} s in {timing.get('total_s', float('nan')):.1f} s of wall time "
@@ -427,7 +435,13 @@ def run_fmu(args) -> list:
     if spec is not None:
         from .track import Track
         Track(spec)  # the core's range checks, before anything is written
-    return [write_fmu(args.out, spec, args.speed, _settings(args.set))]
+    wheels = None
+    if args.wheels is not None:
+        try:
+            wheels = [float(x) for x in args.wheels.split(",")]
+        except ValueError:
+            raise ParameterError("--wheels", "comma-separated offsets in m, e.g. 0,2.5", args.wheels) from None
+    return [write_fmu(args.out, spec, args.speed, _settings(args.set), wheels=wheels)]
 
 
 # ----------------------------------------------------------------------------- output

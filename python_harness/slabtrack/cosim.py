@@ -7,7 +7,9 @@ The partition (docs/cosim.md):
   roughness ``r`` and returns the contact forces ``F = C_H max(u_w - u_r + r, 0)^1.5``;
 * the **track subsystem** is one ``SlabTrack.fmu`` instance per contact, driven by fmpy: input
   ``contact_force`` and ``contact_position = x0 + offset + v t``, output ``rail_displacement``
-  (plus velocity, slab displacement and pad force, logged).
+  (plus velocity, slab displacement and pad force, logged); or, with ``coupled_wheels``, one
+  multi-contact instance per rail (``slabtrack fmu --wheels``), in which the wheels on a rail feel
+  each other through it: ``u_i = sum_j h_ij * F_j`` (docs/fmu.md, "Several contacts").
 
 Both feed through (the FMU's output depends on the force at the same instant, the contact force on
 the rail displacement), so there is an algebraic loop at every communication point. The three
@@ -50,7 +52,7 @@ from .errors import ParameterError
 from .params import TrackSpec
 from .vehicle import StepCaller
 
-__all__ = ["COUPLINGS", "CosimError", "CosimSetup", "CosimRun", "run_cosim"]
+__all__ = ["COUPLINGS", "CosimError", "CosimSetup", "CosimRun", "TrackSet", "run_cosim", "start_track_set", "rail_groups"]
 
 COUPLINGS = ("jacobi", "gauss-seidel", "implicit")
 
@@ -98,6 +100,7 @@ class CosimSetup:
     vehicle_substeps: int = 1
     vehicle_integrator: str = "rk4"
     extrapolate: bool = True         # jacobi: both inputs extrapolated linearly over a step
+    coupled_wheels: bool = False     # one multi-contact FMU per rail instead of one FMU per contact
 
 
 @dataclass
@@ -159,6 +162,139 @@ def start_track_units(package, track: TrackSpec, speed: float, settings: Mapping
     return units
 
 
+class TrackSet:
+    """The track FMU instances of a run seen as one subsystem over all contacts: ``members[u]``
+    lists the contacts of unit ``u`` in its contact order. The arrays are over the contacts."""
+
+    def __init__(self, units: list, members: list, packages: list = ()):
+        self.units, self.members, self.packages = units, members, list(packages)
+        self.n = sum(len(m) for m in members)
+
+    def set_forces(self, F) -> None:
+        for u, m in zip(self.units, self.members):
+            u.set_forces([float(F[i]) for i in m])
+
+    def set_derivatives(self, dF, vel: float) -> None:
+        for u, m in zip(self.units, self.members):
+            u.set_input_derivatives([float(dF[i]) for i in m], vel)
+
+    def do_step(self, t: float, h: float) -> None:
+        for u in self.units:
+            u.do_step(t, h)
+
+    def outputs(self) -> np.ndarray:
+        """(contacts, 4): the outputs of track_fmu.OUTPUT_NAMES under each contact."""
+        out = np.empty((self.n, 4))
+        for u, m in zip(self.units, self.members):
+            out[m] = np.reshape(u.outputs(), (len(m), 4))
+        return out
+
+    def feedthrough(self) -> np.ndarray:
+        """d(rail displacement_i)/d(force_j) at the current time, (contacts, contacts): block
+        diagonal, one block per unit."""
+        S = np.zeros((self.n, self.n))
+        for u, m in zip(self.units, self.members):
+            S[np.ix_(m, m)] = u.feedthrough_matrix()
+        return S
+
+    def get_states(self) -> list:
+        return [u.get_state() for u in self.units]
+
+    def update_states(self, states) -> None:
+        for u, st in zip(self.units, states):
+            u.update_state(st)
+
+    def set_states(self, states) -> None:
+        for u, st in zip(self.units, states):
+            u.set_state(st)
+
+    def free_states(self, states) -> None:
+        for u, st in zip(self.units, states):
+            try:
+                u.free_state(st)
+            except Exception:  # noqa: BLE001 - freeing after an error must not hide it
+                pass
+
+    def close(self) -> None:
+        for u in self.units:
+            try:
+                u.close()
+            except Exception:  # noqa: BLE001
+                pass
+        for p in self.packages:
+            p.close()
+
+
+def rail_groups(offsets, rails) -> list:
+    """The contacts of each rail, in the vehicle's contact order (the first is the group's origin)."""
+    rails = list(rails)
+    return [[i for i, r in enumerate(rails) if r == rail] for rail in sorted(set(rails))]
+
+
+def start_track_set(fmu_path: Path, track: TrackSpec, speed: float, settings: Mapping[str, Any], static_loads,
+                    positions, offsets, rails, coupled: bool, workdir: Path | None = None) -> TrackSet:
+    """The track subsystem of a run: one FMU instance per contact, or (``coupled``) one
+    multi-contact instance per rail, written from ``fmu_path`` with the offsets of that rail's
+    contacts (into ``workdir``, or a temporary directory removed at close)."""
+    from .fmu import start_values_for, write_fmu
+    from .track_fmu import TrackFMU, TrackFMUPackage
+
+    if not coupled:
+        package = TrackFMUPackage(fmu_path)
+        try:
+            units = start_track_units(package, track, speed, settings, static_loads, positions)
+        except BaseException:
+            package.close()
+            raise
+        return TrackSet(units, [[i] for i in range(len(units))], [package])
+    import tempfile
+    tmp = None
+    if workdir is None:
+        tmp = tempfile.TemporaryDirectory(prefix="slabtrack-wheels-")
+        workdir = Path(tmp.name)
+    base = start_values_for(track, speed, settings)
+    units, members, packages, written = [], [], [], {}
+    try:
+        for g, group in enumerate(rail_groups(offsets, rails)):
+            rel = tuple(float(offsets[i] - offsets[group[0]]) for i in group)
+            if len(group) == 1:
+                path = fmu_path
+            elif rel in written:
+                path = written[rel]
+            else:
+                path = write_fmu(Path(workdir) / f"SlabTrack_{len(written)}.fmu", source=fmu_path, wheels=rel)
+                written[rel] = path
+            package = TrackFMUPackage(path)
+            packages.append(package)
+            start = dict(base)
+            for j, i in enumerate(group):
+                start[package.name("initial_force", j)] = float(static_loads[i])
+                start[package.name("contact_force", j)] = float(static_loads[i])
+            start["contact_position"] = float(positions[group[0]])
+            units.append(TrackFMU(package, f"rail{g}", start))
+            members.append(group)
+    except BaseException:
+        for u in units:
+            u.close()
+        for p in packages:
+            p.close()
+        if tmp is not None:
+            tmp.cleanup()
+        raise
+    ts = TrackSet(units, members, packages)
+    if tmp is not None:
+        ts.packages.append(_Cleanup(tmp))
+    return ts
+
+
+class _Cleanup:
+    def __init__(self, tmp):
+        self.tmp = tmp
+
+    def close(self):
+        self.tmp.cleanup()
+
+
 def run_cosim(setup: CosimSetup, *, progress: bool = False,
               on_block: Callable[[CosimRun, int, int], None] | None = None, block: int = 2000) -> CosimRun:
     """Run the co-simulation of ``setup``; returns the logged signals.
@@ -171,7 +307,7 @@ def run_cosim(setup: CosimSetup, *, progress: bool = False,
     likewise ends the run with ``status = "interrupted"`` and is re-raised after the FMUs are freed.
     """
     from .fmu import packaged_fmu
-    from .track_fmu import FMUCallError, TrackFMUPackage
+    from .track_fmu import FMUCallError
 
     veh = setup.vehicle
     n_c = int(veh.n_contacts)
@@ -201,8 +337,7 @@ def run_cosim(setup: CosimSetup, *, progress: bool = False,
                    static_loads=np.asarray(veh.static_loads, dtype=float), **log)
 
     t_wall0 = time.perf_counter()
-    package = TrackFMUPackage(fmu_path)
-    units: list = []
+    tracks = None
     states: list = []
     bar = None
     k = 0
@@ -210,23 +345,23 @@ def run_cosim(setup: CosimSetup, *, progress: bool = False,
     try:
         # ---------------------------------------------------------------- initialization
         W = np.asarray(veh.static_loads, dtype=float)
-        units.extend(start_track_units(package, setup.track, setup.speed, setup.fmu_settings, W, positions[0]))
-        out = np.array([list(u.outputs()) for u in units])
+        tracks = start_track_set(fmu_path, setup.track, setup.speed, setup.fmu_settings, W, positions[0], offsets, rails,
+                                 setup.coupled_wheels)
+        out = tracks.outputs()
         u_r = out[:, 0].copy()
         x = np.asarray(veh.equilibrium(u_r - rough[0]), dtype=float)
         F = np.asarray(veh.contact_forces(x, u_r, rough[0]), dtype=float)
-        for i, u in enumerate(units):
-            u.set_force(float(F[i]))
-        out = np.array([list(u.outputs()) for u in units])
+        tracks.set_forces(F)
+        out = tracks.outputs()
         u_r = out[:, 0].copy()
         _record(log, 0, F, out, veh.wheel_displacements(x))
         run.n_samples = 1
         fn = veh.step_function(h, setup.vehicle_substeps, setup.vehicle_integrator)
         step = fast_function(fn) if setup.vehicle_integrator == "rk4" else StepCaller(fn, copy=False)
-        dt = float(package.variables["internal_step"].start)
+        dt = float(tracks.packages[0].variables["internal_step"].start)
         dt = float(setup.fmu_settings.get("internal_step", dt))
         if setup.coupling == "implicit":
-            states = [u.get_state() for u in units]
+            states = tracks.get_states()
         timing["init_s"] = time.perf_counter() - t_wall0
         if progress:
             from tqdm import tqdm
@@ -243,16 +378,15 @@ def run_cosim(setup: CosimSetup, *, progress: bool = False,
             t = times[k]
             r0, r1 = rough[k], rough[k + 1]
             if setup.coupling == "implicit":
-                x, F_new, out, uw, its = _implicit_step(units, states, step, x, F, F_prev, u_r, r0, r1, t, h, vel,
+                x, F_new, out, uw, its = _implicit_step(tracks, states, step, x, F, F_prev, u_r, r0, r1, t, h, vel,
                                                         W, dt, timing)
                 iterations[k] = its
             else:
                 t0 = time.perf_counter()
-                for i, u in enumerate(units):
-                    if extrapolate and k > 0 and setup.coupling == "jacobi":
-                        u.set_input_derivatives((F[i] - F_prev[i]) / h, vel)
-                    u.do_step(t, h)
-                out = np.array([list(u.outputs()) for u in units])
+                if extrapolate and k > 0 and setup.coupling == "jacobi":
+                    tracks.set_derivatives((F - F_prev) / h, vel)
+                tracks.do_step(t, h)
+                out = tracks.outputs()
                 t1 = time.perf_counter()
                 if setup.coupling == "gauss-seidel":
                     ur1 = out[:, 0]
@@ -260,9 +394,8 @@ def run_cosim(setup: CosimSetup, *, progress: bool = False,
                     ur1 = 2.0 * u_r - u_r_prev if extrapolate and k > 0 else u_r
                 x, F_new, uw, _ = _vehicle(step, x, u_r, ur1, r0, r1)
                 t2 = time.perf_counter()
-                for i, u in enumerate(units):
-                    u.set_force(float(F_new[i]))
-                out = np.array([list(u.outputs()) for u in units])
+                tracks.set_forces(F_new)
+                out = tracks.outputs()
                 timing["fmu_s"] += (t1 - t0) + (time.perf_counter() - t2)
                 timing["vehicle_s"] += t2 - t1
             F_prev, F = F, F_new
@@ -293,17 +426,9 @@ def run_cosim(setup: CosimSetup, *, progress: bool = False,
     finally:
         if bar is not None:
             bar.close()
-        for u, s in zip(units, states):
-            try:
-                u.free_state(s)
-            except Exception:  # noqa: BLE001 - freeing after an error must not hide it
-                pass
-        for u in units:
-            try:
-                u.close()
-            except Exception:  # noqa: BLE001
-                pass
-        package.close()
+        if tracks is not None:
+            tracks.free_states(states)
+            tracks.close()
         timing["total_s"] = time.perf_counter() - t_wall0
         timing["loop_s"] = timing["total_s"] - timing["init_s"] - timing["fmu_s"] - timing["vehicle_s"]
         run.timing = timing
@@ -355,26 +480,26 @@ def _vehicle(step, x, ur0, ur1, r0, r1):
     return res[0].copy(), res[1].copy(), res[2].copy(), res[3].copy()
 
 
-def _fmu_eval(units, states, F, end_force, t, h, vel, restore: bool) -> np.ndarray:
+def _fmu_eval(tracks, states, F, end_force, t, h, vel, restore: bool) -> np.ndarray:
     """The FMUs over one step with the force linear from ``F`` to ``end_force``; the outputs at the
     end (rows per contact). ``restore``: roll back to ``states`` first."""
-    out = np.empty((len(units), 4))
-    for i, u in enumerate(units):
-        if restore:
-            u.set_state(states[i])
-        u.set_input_derivatives((end_force[i] - F[i]) / h, vel)
-        u.do_step(t, h)
-        out[i] = list(u.outputs())
-    return out
+    if restore:
+        tracks.set_states(states)
+    tracks.set_derivatives((end_force - F) / h, vel)
+    tracks.do_step(t, h)
+    return tracks.outputs()
 
 
-def _implicit_step(units, states, step, x, F, F_prev, u_r, r0, r1, t, h, vel, W, dt, timing):
+def _implicit_step(tracks, states, step, x, F, F_prev, u_r, r0, r1, t, h, vel, W, dt, timing):
     """One implicitly coupled step. Returns (x1, F1, outputs, u_w1, FMU evaluations).
 
     Unknown: the end-of-step contact forces ``g``. The track is linear, so its end-of-step rail
     displacement is affine in ``g``: ``u_r1(g) = u_a + S (g - g_a)``. ``S`` is the FMU's directional
-    derivative at the end of the step when the step holds one internal sample (then it is exact),
-    else the secant from a second evaluation. Newton's iterations on the vehicle (with the Hertz
+    derivative at the end of the step when the step holds one internal sample (then it is exact;
+    a matrix when the wheels of a rail are coupled), else the secant from a second evaluation
+    with all forces probed together (diagonal: within a communication step a wave from one
+    wheel has not yet reached the next, 2.5 m on, so the cross sensitivities are negligible; the
+    final consistency check below catches it otherwise). Newton's iterations on the vehicle (with the Hertz
     nonlinearity) then run on that affine model without FMU calls, and a last FMU evaluation with
     the converged ``g`` makes the FMU state consistent; its rail displacement is checked against
     the affine model, and the iteration goes on from it if they differ.
@@ -382,25 +507,24 @@ def _implicit_step(units, states, step, x, F, F_prev, u_r, r0, r1, t, h, vel, W,
     scale = max(float(np.max(np.abs(W))), 1.0)
     tol = IMPLICIT_FORCE_TOL * scale
     t0 = time.perf_counter()
-    for u, s in zip(units, states):
-        u.update_state(s)
+    tracks.update_states(states)
     g_a = 2.0 * F - F_prev            # linear predictor of the end-of-step force
-    out = _fmu_eval(units, states, F, g_a, t, h, vel, restore=False)
+    out = _fmu_eval(tracks, states, F, g_a, t, h, vel, restore=False)
     evals = 1
     if h <= dt * (1.0 + 1e-6):
-        S = np.array([u.feedthrough() for u in units])
+        S = tracks.feedthrough()
     else:
         probe = g_a + 1e-3 * scale
-        out_b = _fmu_eval(units, states, F, probe, t, h, vel, restore=True)
+        out_b = _fmu_eval(tracks, states, F, probe, t, h, vel, restore=True)
         evals += 1
-        S = (out_b[:, 0] - out[:, 0]) / (probe - g_a)
+        S = np.diag((out_b[:, 0] - out[:, 0]) / (probe - g_a))
         g_a, out = probe, out_b
     timing["fmu_s"] += time.perf_counter() - t0
     u_a = out[:, 0].copy()
     g = g_a.copy()
     for _ in range(IMPLICIT_MAX_ITER):
         t1 = time.perf_counter()
-        ur1 = u_a + S * (g - g_a)
+        ur1 = u_a + S @ (g - g_a)
         x1, F1, uw1, dF_dur = _vehicle(step, x, u_r, ur1, r0, r1)
         timing["vehicle_s"] += time.perf_counter() - t1
         residual = F1 - g
@@ -409,12 +533,15 @@ def _implicit_step(units, states, step, x, F, F_prev, u_r, r0, r1, t, h, vel, W,
                 return x1, g, out, uw1, evals
             # The FMU at the converged force: consistent state, and a check of the affine model.
             t2 = time.perf_counter()
-            out = _fmu_eval(units, states, F, g, t, h, vel, restore=True)
+            out = _fmu_eval(tracks, states, F, g, t, h, vel, restore=True)
             evals += 1
             timing["fmu_s"] += time.perf_counter() - t2
             if np.max(np.abs(out[:, 0] - ur1) * np.abs(dF_dur)) <= tol:
                 return x1, g, out, uw1, evals
             g_a, u_a = g.copy(), out[:, 0].copy()
             continue
-        g = g - residual / (dF_dur * S - 1.0)
+        if S.shape[0] == 1 or not np.any(S - np.diag(np.diag(S))):
+            g = g - residual / (dF_dur * np.diag(S) - 1.0)
+        else:
+            g = g - np.linalg.solve(dF_dur[:, None] * S - np.eye(len(g)), residual)
     raise _Diverged(t + h, not_converged=True)

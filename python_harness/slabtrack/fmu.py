@@ -31,7 +31,8 @@ from xml.etree import ElementTree as ET
 from .errors import ParameterError
 from .params import TrackSpec
 
-__all__ = ["packaged_fmu", "fmu_variables", "variables_table", "start_values_for", "write_fmu", "ENUMERATIONS"]
+__all__ = ["packaged_fmu", "fmu_variables", "variables_table", "start_values_for", "write_fmu", "wheel_offsets",
+           "ENUMERATIONS", "MAX_WHEELS"]
 
 #: Enumeration items of the FMU, by variable.
 ENUMERATIONS = {
@@ -67,7 +68,11 @@ def _model_description(fmu: Path) -> bytes:
 
 def fmu_variables(fmu: str | os.PathLike | None = None) -> dict:
     """``{name: {"vr", "type", "causality", "variability", "start", "unit"}}`` from the XML."""
-    root = ET.fromstring(_model_description(Path(fmu) if fmu else packaged_fmu()))
+    return _variables_of(_model_description(Path(fmu) if fmu else packaged_fmu()))
+
+
+def _variables_of(xml) -> dict:
+    root = ET.fromstring(xml)
     out = {}
     for sv in root.iter("ScalarVariable"):
         typ = next(iter(sv))
@@ -124,16 +129,97 @@ def _format(value: Any, typ: str) -> str:
     return repr(x)
 
 
+#: The most contacts one FMU can have (fmu_src/fmi2/variables.hpp).
+MAX_WHEELS = 64
+
+
+def wheel_offsets(wheels) -> list:
+    """Checked contact offsets [m] along the rail, relative to the first contact (``wheels[0] = 0``)."""
+    try:
+        w = [float(x) for x in wheels]
+    except (TypeError, ValueError):
+        raise ParameterError("wheels", "a list of contact offsets in m (the first 0)", wheels) from None
+    if not 1 <= len(w) <= MAX_WHEELS:
+        raise ParameterError("wheels", f"1 to {MAX_WHEELS} contact offsets", wheels)
+    if w[0] != 0.0:
+        raise ParameterError("wheels", "offsets from the first contact (the first must be 0)", wheels)
+    for i, x in enumerate(w):
+        if not math.isfinite(x) or abs(x) > 1e4:
+            raise ParameterError("wheels", "finite offsets within 10 km", wheels, note=f"contact {i + 1}: {x!r}")
+        for j in range(i):
+            if abs(x - w[j]) < 1e-3:
+                raise ParameterError("wheels", "contacts at least 1 mm apart", wheels,
+                                     note=f"contacts {j + 1} and {i + 1} are at {w[j]!r} and {x!r} m")
+    return w
+
+
+def _described(src: Path, n: int) -> tuple:
+    """(GUID, <ModelVariables>, <ModelStructure>) for n contacts, from the FMU's own binary."""
+    import ctypes
+    with zipfile.ZipFile(src) as z, tempfile.TemporaryDirectory() as tmp:
+        names = [i for i in z.namelist() if i.startswith("binaries/") and i.endswith((".so", ".dylib", ".dll"))]
+        if not names:
+            raise ParameterError("source", "an FMU with a binary", str(src))
+        errors = []
+        for name in names:
+            path = Path(tmp) / name.replace("/", "_")
+            path.write_bytes(z.read(name))
+            try:
+                lib = ctypes.CDLL(str(path))
+            except OSError as exc:
+                errors.append(str(exc))
+                continue
+            fn = lib.slabtrack_describe
+            fn.restype = ctypes.c_size_t
+            fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t]
+            size = fn(n, None, 0)
+            buf = ctypes.create_string_buffer(size + 1)
+            fn(n, buf, size + 1)
+            guid, variables, structure = buf.value.decode("utf-8").split("\n", 2)
+            i = structure.index("  <ModelStructure>")
+            return guid, variables + "\n" + structure[:i].rstrip("\n"), structure[i:]
+        raise ParameterError("source", "an FMU whose binary loads on this platform", str(src), note="; ".join(errors))
+
+
+def _with_contacts(xml: str, src: Path, n: int) -> str:
+    guid, variables, structure = _described(src, n)
+    variables = variables.rstrip()
+    xml, k = re.subn(r'guid="[^"]*"', f'guid="{guid}"', xml, count=1)
+    a, b = xml.find("<ModelVariables>"), xml.find("</ModelStructure>")
+    if k != 1 or a < 0 or b < 0:
+        raise ParameterError("source", "a SlabTrack FMU (modelDescription.xml with ModelVariables and ModelStructure)", str(src))
+    a = xml.rfind("\n", 0, a) + 1
+    return xml[:a] + variables.strip("\n") + "\n\n" + structure + xml[b + len("</ModelStructure>"):]
+
+
 def write_fmu(out: str | os.PathLike, spec: TrackSpec | None = None, speed: float | None = None,
-              settings: Mapping[str, Any] | None = None, source: str | os.PathLike | None = None) -> Path:
+              settings: Mapping[str, Any] | None = None, source: str | os.PathLike | None = None,
+              wheels=None) -> Path:
     """Write the FMU to ``out``, with the given track / speed / settings as its start values.
 
+    ``wheels``: offsets [m] of the contacts along the rail from the first one (``[0, 2.5]``: two
+    contacts 2.5 m apart, the second ahead); the FMU then has one force input and one set of
+    outputs per contact, coupled through the track (docs/fmu.md, "Several contacts"). A setting
+    ``initial_force`` then applies to every contact (``initial_force[i]`` to one).
     Unknown names, outputs, and values of the wrong type raise :class:`ParameterError`
     naming the variable; nothing is written then.
     """
     src = Path(source) if source else packaged_fmu()
     values = start_values_for(spec, speed, settings)
-    variables = fmu_variables(src)
+    xml = _model_description(src).decode("utf-8")
+    n = 1
+    if wheels is not None:
+        offsets = wheel_offsets(wheels)
+        n = len(offsets)
+        if n > 1:
+            xml = _with_contacts(xml, src, n)
+            if "initial_force" in values:
+                preload = values.pop("initial_force")
+                for i in range(n):
+                    values.setdefault(f"initial_force[{i + 1}]", preload)
+            for i in range(1, n):
+                values[f"wheel_offset[{i + 1}]"] = offsets[i]
+    variables = _variables_of(xml)
     lines = []
     formatted = {}
     for name, value in values.items():
@@ -156,7 +242,6 @@ def write_fmu(out: str | os.PathLike, spec: TrackSpec | None = None, speed: floa
         formatted[name] = text
         lines.append(f"{name} = {1 if text == 'true' else 0 if text == 'false' else text}")
 
-    xml = _model_description(src).decode("utf-8")
     for name, text in formatted.items():
         pattern = re.compile(r'(<ScalarVariable name="' + re.escape(name) + r'"[^>]*>\s*<\w+[^>]*?\sstart=")([^"]*)(")')
         xml, n = pattern.subn(lambda m: m.group(1) + text + m.group(3), xml, count=1)

@@ -118,7 +118,7 @@ def simulate(vehicle: Any = None, track: Any = None, speed: float | None = None,
              out: str | os.PathLike | None = None, *, progress: bool = False, plots: bool = True,
              fmu: str | os.PathLike | None = None, fmu_settings: Mapping[str, Any] | None = None,
              start_position: float = 0.0, vehicle_substeps: int = 1, vehicle_integrator: str = "rk4",
-             extrapolate: bool = True):
+             extrapolate: bool = True, coupled_wheels: bool = False):
     """Co-simulate a vehicle on the slab track; returns the result table (a pandas DataFrame).
 
     Parameters
@@ -144,6 +144,10 @@ def simulate(vehicle: Any = None, track: Any = None, speed: float | None = None,
         Directory for ``results.csv``, ``results.parquet``, ``results.json`` and the plots.
     fmu_settings : dict, optional
         FMU parameters (numerical settings such as ``internal_step``), by FMU variable name.
+    coupled_wheels : bool
+        False (default): one track FMU per contact, each seeing only its own force. True: one
+        multi-contact FMU per rail, so that the wheels on a rail feel each other through it
+        (docs/fmu.md, "Several contacts"; docs/cosim.md, "Coupled wheels").
 
     The table's columns are ``time``, ``position``, ``contact_force``, ``rail_displacement``,
     ``wheel_displacement``, ``rail_velocity``, ``slab_displacement``, ``pad_force``,
@@ -173,6 +177,8 @@ def simulate(vehicle: Any = None, track: Any = None, speed: float | None = None,
     if coupling not in COUPLINGS:
         raise ParameterError("coupling", f"one of {', '.join(COUPLINGS)}", coupling)
     start_position = _finite("start_position", start_position)
+    if not isinstance(coupled_wheels, bool):
+        raise ParameterError("coupled_wheels", "True or False", coupled_wheels)
     if isinstance(vehicle_substeps, bool) or not isinstance(vehicle_substeps, int) or vehicle_substeps < 1:
         raise ParameterError("vehicle_substeps", "an integer >= 1", vehicle_substeps)
     fmu_path = Path(fmu) if fmu else packaged_fmu()
@@ -192,12 +198,14 @@ def simulate(vehicle: Any = None, track: Any = None, speed: float | None = None,
     setup = CosimSetup(vehicle=veh, track=spec, roughness=rough, speed=speed, duration=duration, step=step,
                        coupling=coupling, start_position=start_position, fmu_path=fmu_path,
                        fmu_settings=settings, vehicle_substeps=vehicle_substeps,
-                       vehicle_integrator=vehicle_integrator, extrapolate=bool(extrapolate))
+                       vehicle_integrator=vehicle_integrator, extrapolate=bool(extrapolate),
+                       coupled_wheels=bool(coupled_wheels))
     metadata = {
         "slabtrack_version": __version__,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "speed_m_per_s": speed, "duration_s": duration, "communication_step_s": step, "coupling": coupling,
         "start_position_m": start_position, "vehicle_substeps": vehicle_substeps,
+        "coupled_wheels": bool(coupled_wheels),
         "vehicle_integrator": vehicle_integrator,
         "vehicle": {"model": veh.model, "params": veh.params, "contact_offsets_m": veh.contact_offsets,
                     "contact_rails": veh.contact_rails, "static_loads_N": veh.static_loads},

@@ -160,6 +160,8 @@ class MovingLoadResult:
     sideband_freqs: np.ndarray
     cell_length: float = float("nan")
     fastener_positions: np.ndarray = None
+    #: observer offset xi from the load, m (0: at the load)
+    offset: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -361,7 +363,7 @@ class Track:
     # -- moving load
 
     def moving_load(self, speed: float, freq: float, positions,
-                    n_harmonics: int | None = None) -> MovingLoadResult:
+                    n_harmonics: int | None = None, offset: float = 0.0) -> MovingLoadResult:
         """Response to a unit load ``exp(2*pi*i*freq*t)`` on the rail moving at ``speed``.
 
         ``speed`` m/s (>= 0, below :meth:`critical_speed`), ``freq`` Hz (>= 0; 0 is a
@@ -372,8 +374,15 @@ class Track:
         -N..N of the harmonics returned. ``.slab`` is the support displacement under the load;
         over a joint gap it is that of the nearer slab end (mid-gap: the slab behind), for
         sleepers that of the nearest sleeper.
+
+        ``offset`` xi (m, default 0): observe the response at ``x_load + xi``, moving with the load
+        (xi > 0 ahead of it): ``rail`` and ``harmonics`` A_n(xi) are then the rail displacement
+        there, ``pad`` and ``slab_seat`` belong to the fastener nearest the observer, and ``slab``
+        is NaN (not computed). This is the cross term between two wheels xi apart (docs/theory.md,
+        "Several contacts").
         """
         speed = _scalar("speed", speed, "m/s", nonnegative=True)
+        offset = _scalar("offset", offset, "m")
         freq = _scalar("freq", freq, "Hz", nonnegative=True)
         positions = _array_1d("positions", positions, "m")
         fasteners = self.fastener_positions
@@ -382,8 +391,10 @@ class Track:
         n_harmonics = _count("n_harmonics", n_harmonics, minimum=0)
         cell = self.cell_length
         in_cell = np.ascontiguousarray(np.mod(positions, cell))
+        # the binding's quadrature defaults, then the offset (only when there is one)
+        extra = () if offset == 0.0 else (0.0, 0.0, 4, 2.0, True, offset)
         rail, slab, harmonics, pad, seat = _call_core(self._core, self._model.moving_load, speed, freq,
-                                                      in_cell, n_harmonics)
+                                                      in_cell, n_harmonics, *extra)
         orders = np.arange(-n_harmonics, n_harmonics + 1)
         return MovingLoadResult(
             rail=np.asarray(rail, dtype=complex),
@@ -398,6 +409,7 @@ class Track:
             sideband_freqs=freq + orders * (speed / cell),
             cell_length=cell,
             fastener_positions=fasteners,
+            offset=offset,
         )
 
     def moving_spectrum(self, speed: float, freq: float, n_harmonics: int | None = None) -> MovingSpectrum:

@@ -19,6 +19,8 @@ from ctypes import byref, c_double, c_int, c_uint, c_void_p
 from pathlib import Path
 from typing import Mapping
 
+import numpy as np
+
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2FMUstate)
@@ -56,13 +58,20 @@ class TrackFMUPackage:
         self.dir = extract(str(self.path), tempfile.mkdtemp(prefix="slabtrack-fmu-"))
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        #: contacts of the FMU (1 unless written with ``slabtrack fmu --wheels``)
+        self.contacts = sum(1 for name in self.vr if name.startswith("contact_force[")) or 1
+
+    def name(self, base: str, contact: int) -> str:
+        """The variable name of a per-contact variable (``contact_force`` or ``contact_force[i]``)."""
+        return base if self.contacts == 1 else f"{base}[{contact + 1}]"
 
     def close(self) -> None:
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
 class TrackFMU:
-    """One instance of the track FMU (one contact).
+    """One instance of the track FMU: one contact, or several on one rail (an FMU written with
+    ``slabtrack fmu --wheels``; ``contacts`` says how many).
 
     ``start`` maps variable names to start values (parameters and inputs), set before
     ``fmi2EnterInitializationMode``. After construction the instance is in step mode at
@@ -101,15 +110,19 @@ class TrackFMU:
             "fmi2SetFMUstate", "fmi2FreeFMUstate", "fmi2SetupExperiment",
             "fmi2EnterInitializationMode", "fmi2ExitInitializationMode", "fmi2Terminate")}
         vr = package.vr
-        self._in_vr = (c_uint * 2)(vr["contact_force"], vr["contact_position"])
-        self._in_val = (c_double * 2)()
-        self._in_order = (c_int * 2)(1, 1)
-        self._out_vr = (c_uint * len(OUTPUT_NAMES))(*[vr[n] for n in OUTPUT_NAMES])
-        self._out_val = (c_double * len(OUTPUT_NAMES))()
-        self._dd_unknown = (c_uint * 1)(vr["rail_displacement"])
-        self._dd_known = (c_uint * 1)(vr["contact_force"])
+        n = self.contacts = package.contacts
+        # inputs: the contact forces, then the position; outputs: OUTPUT_NAMES per contact
+        self._in_vr = (c_uint * (n + 1))(*[vr[package.name("contact_force", i)] for i in range(n)],
+                                         vr["contact_position"])
+        self._in_val = (c_double * (n + 1))()
+        self._in_order = (c_int * (n + 1))(*([1] * (n + 1)))
+        self._out_vr = (c_uint * (len(OUTPUT_NAMES) * n))(
+            *[vr[package.name(o, i)] for i in range(n) for o in OUTPUT_NAMES])
+        self._out_val = (c_double * (len(OUTPUT_NAMES) * n))()
+        self._dd_unknown = (c_uint * n)(*[vr[package.name("rail_displacement", i)] for i in range(n)])
+        self._dd_known = (c_uint * 1)()
         self._dd_seed = (c_double * 1)(1.0)
-        self._dd_val = (c_double * 1)()
+        self._dd_val = (c_double * n)()
         self._one_vr = (c_uint * 1)()
         self._one_real = (c_double * 1)()
         self._one_int = (c_int * 1)()
@@ -146,7 +159,7 @@ class TrackFMU:
 
     # ------------------------------------------------------------------ step-mode calls
     def set_inputs(self, force: float, position: float) -> None:
-        """``contact_force`` [N] and ``contact_position`` [m] at the current time."""
+        """``contact_force`` [N] and ``contact_position`` [m] at the current time (one contact)."""
         self._in_val[0] = force
         self._in_val[1] = position
         self._call("fmi2SetReal", self._c, self._in_vr, 2, self._in_val)
@@ -155,27 +168,47 @@ class TrackFMU:
         self._in_val[0] = force
         self._call("fmi2SetReal", self._c, self._in_vr, 1, self._in_val)
 
-    def set_input_derivatives(self, dforce: float, dposition: float) -> None:
-        """First time derivatives of the inputs over the coming step [N/s, m/s]."""
-        self._in_val[0] = dforce
-        self._in_val[1] = dposition
-        self._call("fmi2SetRealInputDerivatives", self._c, self._in_vr, 2, self._in_order, self._in_val)
+    def set_forces(self, forces) -> None:
+        """The contact forces [N] of all contacts at the current time."""
+        for i in range(self.contacts):
+            self._in_val[i] = forces[i]
+        self._call("fmi2SetReal", self._c, self._in_vr, self.contacts, self._in_val)
+
+    def set_input_derivatives(self, dforce, dposition: float) -> None:
+        """First time derivatives of the inputs over the coming step [N/s, m/s]: ``dforce`` a number
+        (one contact) or one per contact."""
+        n = self.contacts
+        if n == 1 and not hasattr(dforce, "__len__"):
+            dforce = (dforce,)
+        for i in range(n):
+            self._in_val[i] = dforce[i]
+        self._in_val[n] = dposition
+        self._call("fmi2SetRealInputDerivatives", self._c, self._in_vr, n + 1, self._in_order, self._in_val)
 
     def do_step(self, t: float, h: float) -> None:
         self._call("fmi2DoStep", self._c, t, h, 0)
 
     def outputs(self) -> ctypes.Array:
-        """The outputs of :data:`OUTPUT_NAMES` at the current time (a buffer, overwritten by the
-        next call: copy what you keep)."""
-        self._call("fmi2GetReal", self._c, self._out_vr, len(OUTPUT_NAMES), self._out_val)
+        """The outputs of :data:`OUTPUT_NAMES` at the current time, contact after contact (a
+        buffer, overwritten by the next call: copy what you keep)."""
+        self._call("fmi2GetReal", self._c, self._out_vr, len(self._out_vr), self._out_val)
         return self._out_val
 
     def feedthrough(self) -> float:
         """d(rail_displacement)/d(contact_force) at the current time [m/N] (the FMU's directional
-        derivative)."""
-        self._call("fmi2GetDirectionalDerivative", self._c, self._dd_unknown, 1, self._dd_known, 1,
-                   self._dd_seed, self._dd_val)
-        return self._dd_val[0]
+        derivative; one contact)."""
+        return float(self.feedthrough_matrix()[0, 0])
+
+    def feedthrough_matrix(self) -> np.ndarray:
+        """d(rail_displacement[i])/d(contact_force[j]) at the current time [m/N], (contacts, contacts)."""
+        n = self.contacts
+        out = np.empty((n, n))
+        for j in range(n):
+            self._dd_known[0] = self._in_vr[j]
+            self._call("fmi2GetDirectionalDerivative", self._c, self._dd_unknown, n, self._dd_known, 1,
+                       self._dd_seed, self._dd_val)
+            out[:, j] = self._dd_val[:n]
+        return out
 
     def get_state(self) -> fmi2FMUstate:
         state = fmi2FMUstate()

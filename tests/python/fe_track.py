@@ -890,7 +890,7 @@ class FETrack:
     def moving_load_envelope(self, speed, freq, positions_in_cell, dt=None, *, n_avg_cells=3,
                              settle_time=None, ramp_time=None, first_cell=None,
                              steps_per_period=None, prewarp=True, local_correction=True,
-                             return_info=False):
+                             return_info=False, observer_offset=0.0):
         """Time-stepped (Newmark average acceleration) response to a unit complex load
         exp(i*W*t) moving at `speed` (m/s, > 0, in +x) along the rail, W = 2*pi*freq.
 
@@ -912,8 +912,15 @@ class FETrack:
         local_correction: add to the shape-function interpolation of the rail response the
         static deflection of the loaded element clamped at its nodes that the element
         misses (exact-static-shape argument, see the module docstring).
-        return_info=True returns (rail, slab, info) with per-cell envelopes, dt, steps, time."""
+        return_info=True returns (rail, slab, info) with per-cell envelopes, dt, steps, time.
+
+        observer_offset xi (m, or a sequence of them): sample the rail (and the slab) at
+        x_load + xi instead, moving with the load (the transfer response between two wheels xi
+        apart; no local correction there, since the observer is not on the loaded element). For
+        a sequence, rail and slab get a leading axis over the offsets."""
         t_wall = time.perf_counter()
+        obs = np.atleast_1d(np.asarray(observer_offset, dtype=float))
+        many_obs = np.ndim(observer_offset) > 0
         P = self.P
         bad = {k: v for k, v in P.loss_factors().items() if v != 0}
         if bad:
@@ -941,7 +948,8 @@ class FETrack:
         cells = first_cell + np.arange(n_avg_cells)
         x_start = cells[0] * L + p.min() - speed * settle_time
         x_last = cells[-1] * L + p.max()
-        if x_start < m.absorber_length or x_last > self.length - m.absorber_length:
+        if (min(x_start, x_start + obs.min()) < m.absorber_length
+                or max(x_last, x_last + obs.max()) > self.length - m.absorber_length):
             raise ValueError("the load path leaves the track or enters an absorber: "
                              "use more cells, a shorter settle_time or fewer averaging cells")
         xt = (cells[:, None] * L + p[None, :]).ravel()      # targets and their times
@@ -974,8 +982,8 @@ class FETrack:
         R_hist = [np.zeros((n, 2)), np.zeros((n, 2))]   # right sides that gave u[n-1], u[n]
         G = np.zeros((n, 2))
         loads = [None, None]                      # (dofs, values) of F[n-1], F[n]
-        res_r = np.full(len(xt), np.nan + 0j)
-        res_s = np.full(len(xt), np.nan + 0j)
+        res_r = np.full((len(obs), len(xt)), np.nan + 0j)
+        res_s = np.full((len(obs), len(xt)), np.nan + 0j)
         k_next = 0
         for step in range(1, n_steps + 1):
             t = step * dt
@@ -1011,19 +1019,22 @@ class FETrack:
                     return ((1 - th) * e0 * (buf[n + dofs, 0] + 1j * buf[n + dofs, 1])
                             + th * e1 * (buf[dofs, 0] + 1j * buf[dofs, 1]))
 
-                dd, nw, el, xi = m.rail_row(x)
-                val = nw @ env(dd)
-                if local_correction:
-                    val += el.local_correction(xi)
-                res_r[kk] = val
-                row = m.slab_row(x)
-                if row is not None:
-                    res_s[kk] = row[1] @ env(row[0])
+                for io, xo in enumerate(obs):
+                    dd, nw, el, xi = m.rail_row(x + xo)
+                    val = nw @ env(dd)
+                    if local_correction and xo == 0.0:
+                        val += el.local_correction(xi)
+                    res_r[io, kk] = val
+                    row = m.slab_row(x + xo)
+                    if row is not None:
+                        res_s[io, kk] = row[1] @ env(row[0])
                 k_next += 1
-        res_r = res_r.reshape(n_avg_cells, len(p))
-        res_s = res_s.reshape(n_avg_cells, len(p))
-        rail = res_r.mean(axis=0)
-        slab = res_s.mean(axis=0)
+        res_r = res_r.reshape(len(obs), n_avg_cells, len(p))
+        res_s = res_s.reshape(len(obs), n_avg_cells, len(p))
+        if not many_obs:
+            res_r, res_s = res_r[0], res_s[0]
+        rail = res_r.mean(axis=-2)
+        slab = res_s.mean(axis=-2)
         if return_info:
             info = {"rail_per_cell": res_r, "slab_per_cell": res_s, "dt": dt, "n_steps": n_steps,
                     "x_start": x_start, "cells": cells, "wall_time": time.perf_counter() - t_wall,
