@@ -36,7 +36,7 @@ test-cpp: install
 
 # pytest exit code 5 means that no test ran: that is a failure here, never a pass.
 test-python: install
-	@$(PY) -m pytest tests/python -q -ra; rc=$$?; \
+	@$(PY) -m pytest tests/python -q -ra --durations=15; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "error: pytest collected no tests"; exit 1; fi; exit $$rc
 
 test: test-cpp test-python
