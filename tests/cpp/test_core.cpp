@@ -315,3 +315,116 @@ TEST(Kernel, ConvolutionReproducesTheMovingLoadEnvelope) {
     EXPECT_LT(worst / scale, kKernelTol) << out.name;
   }
 }
+
+#include "track_unit.hpp"
+
+// Several contacts: the kernel at an offset reproduces the core's envelope at that offset, and a
+// unit with two contacts is the superposition of its pair kernels.
+TEST(Kernel, OffsetKernelReproducesTheEnvelopeAtTheOffset) {
+  const TrackModel model(kelvin_voigt_equivalent(TrackParams::default_track(), 500.0));
+  const double v = 50.0, f = 213.0, W = 2 * kPi * f;
+  KernelOptions o;
+  o.dt = 1.0 / 4000.0;
+  o.length = 0.1;
+  o.f_max = 1000.0;
+  const auto ks = MovingKernel::build(model, v, o, {0.0, 2.5, -2.5});
+  const int n_steps = 2000;
+  std::vector<double> F(n_steps);
+  for (int k = 0; k < n_steps; ++k) F[k] = std::cos(W * k * o.dt);
+  std::vector<double> xs;
+  for (int k = n_steps - 100; k < n_steps; ++k) xs.push_back(v * k * o.dt);
+  const auto exact = model.moving_offsets(v, f, xs, {0.0, 2.5, -2.5}, o.n_harmonics);
+  for (int q = 0; q < 3; ++q) {
+    const MovingKernel& K = *ks[q];
+    EXPECT_EQ(K.offset(), (std::vector<double>{0.0, 2.5, -2.5})[q]);
+    double worst = 0.0;
+    const double scale = exact[q].rail.cwiseAbs().maxCoeff();
+    for (int i = 0; i < 100; ++i) {
+      const int k = n_steps - 100 + i;
+      const std::vector<double> hist(F.rbegin() + (n_steps - 1 - k), F.rend());
+      const double x = 0.5 * W * o.dt, hold = std::pow(std::sin(x) / x, 2);
+      const double ref = hold * (exact[q].rail(i) * std::exp(kI * (W * k * o.dt))).real();
+      worst = std::max(worst, std::abs(K.convolve(KernelOutput::RailDisplacement, K.phase(xs[i]), hist.data(), k + 1) - ref));
+    }
+    std::printf("offset kernel %+g m: worst error %.2e of the envelope\n", K.offset(), worst / scale);
+    EXPECT_LT(worst / scale, kKernelTol) << "offset " << K.offset();
+  }
+}
+
+TEST(TrackUnit, TwoContactsAreTheSuperpositionOfTheirPairKernels) {
+  const TrackModel model(kelvin_voigt_equivalent(TrackParams::default_track(), 500.0));
+  const double v = 83.33;
+  KernelOptions o;
+  o.dt = 2e-4;
+  o.length = 0.02;
+  o.phases = 20;
+  o.n_harmonics = 20;
+  ContactKernels ck;
+  ck.wheel_offsets = {0.0, 2.5};
+  const std::vector<double> offs = pair_offsets(ck.wheel_offsets, ck.pair);
+  ASSERT_EQ(offs.size(), 3u);  // 0, -2.5 (receiver 0 <- source 1), +2.5
+  ck.kernels = MovingKernel::build(model, v, o, offs);
+  auto run = [&](double a1, double a2, std::vector<double>& y0, std::vector<double>& y1) {
+    TrackUnit u(ck, v, 0.01);
+    u.set_position(0.0);
+    for (int k = 0; k < 300; ++k) {
+      u.step(k * o.dt, o.dt);
+      u.set_force(0, a1 * (7e4 + 1e4 * std::sin(0.37 * k)));
+      u.set_force(1, a2 * (6e4 + 2e4 * std::cos(0.21 * k)));
+      u.set_position(v * (k + 1) * o.dt);
+      y0.push_back(u.output(KernelOutput::RailDisplacement, 0));
+      y1.push_back(u.output(KernelOutput::PadForce, 1));
+    }
+  };
+  std::vector<double> a0, a1, b0, b1, c0, c1;
+  run(1.0, 1.0, a0, a1);
+  run(1.0, 0.0, b0, b1);
+  run(0.0, 1.0, c0, c1);
+  // contact 0 alone, through its own (point) kernel, as a single-contact unit
+  TrackUnit single(ck.kernels[ck.pair[0]], v, 0.01);
+  single.set_position(0.0);
+  double worst = 0.0, scale = 0.0, worst_pad = 0.0, scale_pad = 0.0;
+  for (int k = 0; k < 300; ++k) {
+    single.step(k * o.dt, o.dt);
+    single.set_force(7e4 + 1e4 * std::sin(0.37 * k));
+    single.set_position(v * (k + 1) * o.dt);
+    EXPECT_EQ(single.output(KernelOutput::RailDisplacement), b0[k]);  // bit for bit: the cross term of a zero force is 0
+    worst = std::max(worst, std::abs(a0[k] - b0[k] - c0[k]));
+    scale = std::max(scale, std::abs(a0[k]));
+    worst_pad = std::max(worst_pad, std::abs(a1[k] - b1[k] - c1[k]));
+    scale_pad = std::max(scale_pad, std::abs(a1[k]));
+  }
+  // superposition up to the single-precision rounding of the cross pairs
+  EXPECT_LT(worst / scale, 1e-6);
+  EXPECT_LT(worst_pad / scale_pad, 1e-6);
+  EXPECT_GT(std::abs(c0.back()), 1e-3 * scale);  // and the other contact's force does reach contact 0
+  // the state round trip with two contacts
+  TrackUnit u(ck, v, 0.01);
+  u.set_position(0.0);
+  for (int k = 0; k < 50; ++k) {
+    u.step(k * o.dt, o.dt);
+    u.set_force(0, 1e4 * k);
+    u.set_force(1, -5e3 * k);
+    u.set_position(v * (k + 1) * o.dt);
+  }
+  const auto state = u.serialize();
+  const double y_before = u.output(KernelOutput::RailVelocity, 1);
+  u.step(50 * o.dt, o.dt);
+  u.restore(state);
+  EXPECT_EQ(u.output(KernelOutput::RailVelocity, 1), y_before);
+}
+
+TEST(TrackUnit, ContactLayoutsAreChecked) {
+  std::vector<int> pair;
+  EXPECT_THROW(pair_offsets({0.0, 0.0005}, pair), ParameterError);   // closer than 1 mm
+  EXPECT_THROW(pair_offsets({1.0, 2.0}, pair), ParameterError);      // the first is not the origin
+  EXPECT_THROW(pair_offsets({0.0, NAN}, pair), ParameterError);
+  EXPECT_THROW(pair_offsets({}, pair), ParameterError);
+  const auto offs = pair_offsets({0.0, 2.5, 20.0, 22.5}, pair);
+  EXPECT_EQ(offs.size(), 9u);  // 0, +-2.5, +-17.5, +-20, +-22.5 less the repeats: 2.5 twice
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) {
+      const double w[] = {0.0, 2.5, 20.0, 22.5};
+      EXPECT_NEAR(offs[pair[i * 4 + j]], i == j ? 0.0 : w[i] - w[j], 1e-12);
+    }
+}
