@@ -149,6 +149,29 @@ class PyTrack {
     return nb::make_tuple(rail, slab, harm, pad, seat);
   }
 
+  // The moving load observed at several offsets in one pass: (rail, harmonics, pad, seat), each with a
+  // leading axis over the offsets.
+  nb::tuple moving_offsets(double speed, double freq, const InArray& positions, const InArray& offsets, int n_harmonics) const {
+    const std::vector<double> ps = to_vector(positions), xs = to_vector(offsets);
+    std::vector<slabtrack::MovingResult> r;
+    {
+      nb::gil_scoped_release release;
+      r = model_->moving_offsets(speed, freq, ps, xs, n_harmonics);
+    }
+    const size_t nq = xs.size(), np_ = ps.size(), nh = static_cast<size_t>(2 * n_harmonics + 1);
+    auto rail = new_array<cd>({nq, np_}), pad = new_array<cd>({nq, np_}), seat = new_array<cd>({nq, np_});
+    auto harm = new_array<cd>({nq, nh});
+    for (size_t q = 0; q < nq; ++q) {
+      for (size_t i = 0; i < np_; ++i) {
+        rail.data()[q * np_ + i] = r[q].rail(i);
+        pad.data()[q * np_ + i] = r[q].pad(i);
+        seat.data()[q * np_ + i] = r[q].slab_seat(i);
+      }
+      for (size_t n = 0; n < nh; ++n) harm.data()[q * nh + n] = r[q].harmonics(n);
+    }
+    return nb::make_tuple(rail, harm, pad, seat);
+  }
+
   nb::tuple moving_spectrum(double speed, double freq, int n_harmonics, double db, double b_fine, int octaves) const {
     slabtrack::MovingOptions opt;
     opt.db = db;
@@ -246,6 +269,8 @@ NB_MODULE(_core, m) {
            "offset"_a = 0.0,
            "(rail, slab, harmonics, pad, seat): envelopes [m/N] at load positions in a cell (observed at load + offset), rail "
            "harmonics A_n, n=-H..H, nearest-fastener force [N/N] and support displacement there; slab is NaN for offset != 0.")
+      .def("moving_offsets", &PyTrack::moving_offsets, "speed"_a, "freq"_a, "positions"_a, "offsets"_a, "n_harmonics"_a,
+           "(rail, harmonics, pad, seat) of the moving load observed at each offset [m] from it, one pass")
       .def("moving_spectrum", &PyTrack::moving_spectrum, "speed"_a, "freq"_a, "n_harmonics"_a, "db"_a = 0.0,
            "b_fine"_a = 0.0, "octaves"_a = 4,
            "(b, weight, omega, U, S): fixed-frame content of rail (U) and support (S); u = (1/2pi) sum_j weight_j sum_n U[j,n] exp(i(k_n x + omega_j t)).")

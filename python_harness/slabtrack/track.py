@@ -412,6 +412,32 @@ class Track:
             offset=offset,
         )
 
+    def moving_load_offsets(self, speed: float, freq: float, positions, offsets,
+                            n_harmonics: int | None = None) -> list:
+        """:meth:`moving_load` observed at several offsets (m) at once: one wavenumber pass for all
+        of them (the cost of about one call), one :class:`MovingLoadResult` per offset, in order.
+        An offset of 0 gives the point response (with ``slab`` NaN here: use :meth:`moving_load`)."""
+        speed = _scalar("speed", speed, "m/s", nonnegative=True)
+        freq = _scalar("freq", freq, "Hz", nonnegative=True)
+        positions = _array_1d("positions", positions, "m")
+        offsets = _array_1d("offsets", offsets, "m")
+        fasteners = self.fastener_positions
+        if n_harmonics is None:
+            n_harmonics = 4 * len(fasteners)
+        n_harmonics = _count("n_harmonics", n_harmonics, minimum=0)
+        cell = self.cell_length
+        in_cell = np.ascontiguousarray(np.mod(positions, cell))
+        rail, harmonics, pad, seat = _call_core(self._core, self._model.moving_offsets, speed, freq, in_cell,
+                                                np.ascontiguousarray(offsets), n_harmonics)
+        orders = np.arange(-n_harmonics, n_harmonics + 1)
+        nan = np.full(positions.shape, np.nan + 0j)
+        return [MovingLoadResult(rail=np.asarray(rail[q]), slab=nan, pad=np.asarray(pad[q]),
+                                 slab_seat=np.asarray(seat[q]), harmonics=np.asarray(harmonics[q]), orders=orders,
+                                 positions=positions, speed=speed, freq=freq,
+                                 sideband_freqs=freq + orders * (speed / cell), cell_length=cell,
+                                 fastener_positions=fasteners, offset=float(xi))
+                for q, xi in enumerate(offsets)]
+
     def moving_spectrum(self, speed: float, freq: float, n_harmonics: int | None = None) -> MovingSpectrum:
         """Fixed-frame wavenumber-frequency content of the response to the moving unit load.
 

@@ -73,14 +73,17 @@ def test_cross_term_of_a_standing_load_is_the_stationary_transfer_receptance():
     worst = 0.0
     for f in (50.0, 300.0, 1000.0, 2500.0):
         point = np.abs(t.rail_receptance(p[0], [p[0]], [f])[0, 0])
-        for xi in (0.65, 2.5, -2.5, 17.5):
+        together = t.moving_load_offsets(0.0, f, p, (0.65, 2.5, -2.5, 17.5), n_harmonics=200)  # one pass
+        for xi, m_all in zip((0.65, 2.5, -2.5, 17.5), together):
             m = t.moving_load(0.0, f, p, n_harmonics=200, offset=xi)
             ref = np.array([t.rail_receptance(x, [x + xi], [f])[0, 0] for x in p])
             # relative to the larger of the transfer and a thousandth of the point receptance (at
             # 50 Hz and 17.5 m the transfer is 1e-9 of the point: nothing is left to compare)
-            err = np.abs(m.rail - ref).max() / max(np.abs(ref).max(), 1e-3 * point)
-            worst = max(worst, err)
+            floor = max(np.abs(ref).max(), 1e-3 * point)
+            err = np.abs(m.rail - ref).max() / floor
+            worst = max(worst, err, np.abs(m_all.rail - ref).max() / floor)
             assert err < STANDING_TOL, (f, xi, err)
+            assert np.abs(m_all.rail - ref).max() / floor < STANDING_TOL, (f, xi)
     print(f"standing load, cross term vs stationary transfer receptance: worst {worst:.2e}")
 
 
@@ -374,8 +377,8 @@ def hill_closed_form(veh, track, speed, f, r_hat, coupled: bool, M: int):
     offsets = sorted({round(float(x0[i] - x0[j]), 9) for i, j in pairs})
     harm = {}
     for k in range(nf):
-        for xi in offsets:
-            harm[(k, xi)] = track.moving_load(speed, fk[k], [0.0], n_harmonics=H, offset=xi).harmonics
+        for xi, m in zip(offsets, track.moving_load_offsets(speed, fk[k], [0.0], offsets, n_harmonics=H)):
+            harm[(k, xi)] = m.harmonics
     Z = np.zeros((nf * n_c, nf * n_c), complex)
     for m in range(nf):
         Z[m * n_c:(m + 1) * n_c, m * n_c:(m + 1) * n_c] += veh.wheel_receptance([fk[m]])[0] + np.diag(1.0 / k_h)
@@ -461,13 +464,10 @@ def test_where_the_coupling_matters_plots():
     speeds = (0.0, 50.0, V)
     ratio = {}
     for v in speeds:
-        for xi in spacings:
-            r = []
-            for f in freqs:
-                a0 = t.moving_load(v, f, [0.0], n_harmonics=20).harmonics[20]
-                ax = t.moving_load(v, f, [0.0], n_harmonics=20, offset=xi).harmonics[20]
-                r.append(abs(ax) / abs(a0))
-            ratio[(v, xi)] = np.array(r)
+        rows = [[m.harmonics[20] for m in t.moving_load_offsets(v, f, [0.0], (0.0,) + spacings, n_harmonics=20)]
+                for f in freqs]
+        for q, xi in enumerate(spacings):
+            ratio[(v, xi)] = np.array([abs(r[q + 1]) / abs(r[0]) for r in rows])
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), sharey=True)
     for ax, v in zip(axes, speeds):
         for xi in spacings:
@@ -486,7 +486,7 @@ def test_where_the_coupling_matters_plots():
     assert ratio[(V, 2.5)][band].max() > 0.3
     assert ratio[(0.0, 2.5)][freqs < 80].max() < 0.2
 
-    runs = {cw: simulate(vehicle="full", roughness="iso3095", duration=0.6, plots=False, coupled_wheels=cw)
+    runs = {cw: simulate(vehicle="full", roughness="iso3095", duration=0.5, plots=False, coupled_wheels=cw)
             for cw in (False, True)}
     fig, ax = plt.subplots(figsize=(8, 4.5))
     levels = {}
