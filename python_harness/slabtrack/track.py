@@ -362,6 +362,16 @@ class Track:
 
     # -- moving load
 
+    def _moving_args(self, speed, freq, positions, n_harmonics):
+        """The checked arguments of a moving-load call and the positions reduced to the cell."""
+        speed = _scalar("speed", speed, "m/s", nonnegative=True)
+        freq = _scalar("freq", freq, "Hz", nonnegative=True)
+        positions = _array_1d("positions", positions, "m")
+        if n_harmonics is None:
+            n_harmonics = 4 * len(self.fastener_positions)
+        n_harmonics = _count("n_harmonics", n_harmonics, minimum=0)
+        return speed, freq, positions, n_harmonics, np.ascontiguousarray(np.mod(positions, self.cell_length))
+
     def moving_load(self, speed: float, freq: float, positions,
                     n_harmonics: int | None = None, offset: float = 0.0) -> MovingLoadResult:
         """Response to a unit load ``exp(2*pi*i*freq*t)`` on the rail moving at ``speed``.
@@ -381,16 +391,9 @@ class Track:
         is NaN (not computed). This is the cross term between two wheels xi apart (docs/theory.md,
         "Several contacts").
         """
-        speed = _scalar("speed", speed, "m/s", nonnegative=True)
         offset = _scalar("offset", offset, "m")
-        freq = _scalar("freq", freq, "Hz", nonnegative=True)
-        positions = _array_1d("positions", positions, "m")
-        fasteners = self.fastener_positions
-        if n_harmonics is None:
-            n_harmonics = 4 * len(fasteners)
-        n_harmonics = _count("n_harmonics", n_harmonics, minimum=0)
-        cell = self.cell_length
-        in_cell = np.ascontiguousarray(np.mod(positions, cell))
+        speed, freq, positions, n_harmonics, in_cell = self._moving_args(speed, freq, positions, n_harmonics)
+        fasteners, cell = self.fastener_positions, self.cell_length
         # the binding's quadrature defaults, then the offset (only when there is one)
         extra = () if offset == 0.0 else (0.0, 0.0, 4, 2.0, True, offset)
         rail, slab, harmonics, pad, seat = _call_core(self._core, self._model.moving_load, speed, freq,
@@ -417,16 +420,9 @@ class Track:
         """:meth:`moving_load` observed at several offsets (m) at once: one wavenumber pass for all
         of them (the cost of about one call), one :class:`MovingLoadResult` per offset, in order.
         An offset of 0 gives the point response (with ``slab`` NaN here: use :meth:`moving_load`)."""
-        speed = _scalar("speed", speed, "m/s", nonnegative=True)
-        freq = _scalar("freq", freq, "Hz", nonnegative=True)
-        positions = _array_1d("positions", positions, "m")
         offsets = _array_1d("offsets", offsets, "m")
-        fasteners = self.fastener_positions
-        if n_harmonics is None:
-            n_harmonics = 4 * len(fasteners)
-        n_harmonics = _count("n_harmonics", n_harmonics, minimum=0)
-        cell = self.cell_length
-        in_cell = np.ascontiguousarray(np.mod(positions, cell))
+        speed, freq, positions, n_harmonics, in_cell = self._moving_args(speed, freq, positions, n_harmonics)
+        fasteners, cell = self.fastener_positions, self.cell_length
         rail, harmonics, pad, seat = _call_core(self._core, self._model.moving_offsets, speed, freq, in_cell,
                                                 np.ascontiguousarray(offsets), n_harmonics)
         orders = np.arange(-n_harmonics, n_harmonics + 1)
