@@ -297,35 +297,35 @@ void TrackUnit::open_sample(double& alpha, double& tau, double& xo) const {
   xo = x_ + (dx_given_ ? dx_ : v_) * tau;
 }
 
-double TrackUnit::open_value(KernelOutput o, int i, double tau, double xo) const {
-  // sum_j c_0^ij F_j(open) + sum_{l >= 1} c_l^ij F_j(k - l): the histories shifted by one lag.
+void TrackUnit::evaluate(int i, double x_shift, int o_first, int o_last, double* y) const {
+  if (i < 0 || i >= N_) throw InputError("output: expected a contact index in [0, " + std::to_string(N_ - 1) + "], got " + std::to_string(i));
+  // Outputs o_first..o_last under contact i at the current time: the open sample (forces
+  // F_j + dF_j tau at the position xo, shifted by x_shift) blended with the newest committed one,
+  // one phase look-up per source: sum_j [c_0^ij F_j(open) + sum_{l >= 1} c_l^ij F_j(k - l)].
+  double alpha, tau, xo;
+  open_sample(alpha, tau, xo);
   const int past = static_cast<int>(std::min<std::int64_t>(committed_, n_ - 1));
-  double y = 0.0;
+  for (int o = o_first; o <= o_last; ++o) y[o - o_first] = 0.0;
   for (int j = 0; j < N_; ++j) {
     const MovingKernel& K = kernel(i, j);
-    const MovingKernel::Phase ph = K.phase(xo + off_[j]);
-    y += K.feedthrough(o, ph) * (F_[j] + dF_[j] * tau);
-    if (past > 0) y += pair_convolve(o, i, j, ph, 1, past);
+    const MovingKernel::Phase ph = K.phase(xo + x_shift + off_[j]);
+    const double Fj = F_[j] + dF_[j] * tau;
+    MovingKernel::Phase pc;
+    if (alpha < 1.0) pc = K.phase(x_last_ + off_[j]);
+    for (int o = o_first; o <= o_last; ++o) {
+      const auto ko = static_cast<KernelOutput>(o);
+      double open = K.feedthrough(ko, ph) * Fj;
+      if (past > 0) open += pair_convolve(ko, i, j, ph, 1, past);
+      y[o - o_first] +=
+          alpha >= 1.0 ? open : alpha * open + (1.0 - alpha) * pair_convolve(ko, i, j, pc, 0, static_cast<int>(committed_));
+    }
   }
-  return y;
-}
-
-double TrackUnit::committed_value(KernelOutput o, int i) const {
-  double y = 0.0;
-  for (int j = 0; j < N_; ++j) {
-    const MovingKernel& K = kernel(i, j);
-    y += pair_convolve(o, i, j, K.phase(x_last_ + off_[j]), 0, static_cast<int>(committed_));
-  }
-  return y;
 }
 
 double TrackUnit::value(KernelOutput o, int i, double x_shift) const {
-  if (i < 0 || i >= N_) throw InputError("output: expected a contact index in [0, " + std::to_string(N_ - 1) + "], got " + std::to_string(i));
-  double alpha, tau, xo;
-  open_sample(alpha, tau, xo);
-  const double open = open_value(o, i, tau, xo + x_shift);
-  if (alpha >= 1.0) return open;
-  return alpha * open + (1.0 - alpha) * committed_value(o, i);
+  double y;
+  evaluate(i, x_shift, static_cast<int>(o), static_cast<int>(o), &y);
+  return y;
 }
 
 double TrackUnit::position_derivative(KernelOutput o, int i) const {
@@ -336,25 +336,8 @@ double TrackUnit::position_derivative(KernelOutput o, int i) const {
 double TrackUnit::phase() const { return locate(x_, C_.kernels.front()->cell_length()).s; }
 
 UnitOutputs TrackUnit::outputs(int i) const {
-  if (i < 0 || i >= N_) throw InputError("outputs: expected a contact index in [0, " + std::to_string(N_ - 1) + "], got " + std::to_string(i));
-  // All four outputs with one phase look-up per source (what value() does output by output).
-  double alpha, tau, xo;
-  open_sample(alpha, tau, xo);
-  const int past = static_cast<int>(std::min<std::int64_t>(committed_, n_ - 1));
-  double y[kKernelOutputs] = {0.0, 0.0, 0.0, 0.0};
-  for (int j = 0; j < N_; ++j) {
-    const MovingKernel& K = kernel(i, j);
-    const MovingKernel::Phase ph = K.phase(xo + off_[j]);
-    const double Fj = F_[j] + dF_[j] * tau;
-    MovingKernel::Phase pc;
-    if (alpha < 1.0) pc = K.phase(x_last_ + off_[j]);
-    for (int o = 0; o < kKernelOutputs; ++o) {
-      const auto ko = static_cast<KernelOutput>(o);
-      double open = K.feedthrough(ko, ph) * Fj;
-      if (past > 0) open += pair_convolve(ko, i, j, ph, 1, past);
-      y[o] += alpha >= 1.0 ? open : alpha * open + (1.0 - alpha) * pair_convolve(ko, i, j, pc, 0, static_cast<int>(committed_));
-    }
-  }
+  double y[kKernelOutputs];
+  evaluate(i, 0.0, 0, kKernelOutputs - 1, y);
   UnitOutputs u;
   u.rail_displacement = y[0];
   u.rail_velocity = y[1];

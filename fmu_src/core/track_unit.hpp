@@ -115,11 +115,9 @@ class TrackUnit {
   // 10^6-step run as in a short one).
   double tolerance_time() const { return 1e-6 * dt_; }
   const MovingKernel& kernel(int i, int j) const { return *C_.kernels[C_.pair[i * N_ + j]]; }
-  // Output o under contact i at the open sample k_next_, forces F_j + dF_j tau at position xo.
-  double open_value(KernelOutput o, int i, double tau, double xo) const;
+  // Outputs o_first..o_last under contact i at the current time into y (position shifted by x_shift).
+  void evaluate(int i, double x_shift, int o_first, int o_last, double* y) const;
   double value(KernelOutput o, int i, double x_shift) const;
-  // Output o under contact i at the newest committed sample.
-  double committed_value(KernelOutput o, int i) const;
   // History of contact j, newest first (and its float mirror, several contacts only).
   const double* history(int j) const { return ring_.data() + static_cast<std::size_t>(j) * 2 * n_ + head_; }
   const float* history_f(int j) const { return ringf_.data() + static_cast<std::size_t>(j) * 2 * n_ + head_; }

@@ -225,7 +225,7 @@ class TrackSet:
             p.close()
 
 
-def rail_groups(offsets, rails) -> list:
+def rail_groups(rails) -> list:
     """The contacts of each rail, in the vehicle's contact order (the first is the group's origin)."""
     rails = list(rails)
     return [[i for i, r in enumerate(rails) if r == rail] for rail in sorted(set(rails))]
@@ -255,7 +255,7 @@ def start_track_set(fmu_path: Path, track: TrackSpec, speed: float, settings: Ma
     base = start_values_for(track, speed, settings)
     units, members, packages, written = [], [], [], {}
     try:
-        for g, group in enumerate(rail_groups(offsets, rails)):
+        for g, group in enumerate(rail_groups(rails)):
             rel = tuple(float(offsets[i] - offsets[group[0]]) for i in group)
             if len(group) == 1:
                 path = fmu_path
